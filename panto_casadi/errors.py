@@ -1,0 +1,13 @@
+"""Errors the command-line tools turn into one line on stderr and exit status 2."""
+
+
+class InputError(Exception):
+    """Bad user input: a config key, a data file, or an operating point that does not exist.
+
+    The message is a single line that names the offending key path or file first, e.g.
+    ``pam.bodies.lower_arm.mass: must be > 0, got -3``.
+    """
+
+
+class SolverError(Exception):
+    """A numerical solve failed (IPOPT, a rootfinder, a time step); the message says which."""
