@@ -1,0 +1,56 @@
+"""Shared plumbing of the command-line entry points: argument parsing helpers, one-line errors,
+progress lines. Modules that build models never print; only these entry points do."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from .errors import InputError, SolverError
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    return argparse.ArgumentParser(prog=prog, description=description,
+                                   formatter_class=HelpFormatter)
+
+
+def default_out(cfg_path: Path, name: str | None = None) -> Path:
+    return Path("results") / (name or Path(cfg_path).stem)
+
+
+def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) -> None:
+    """Run ``main`` and turn input and solver errors into one line on stderr.
+
+    Exit status: 0 success, 2 bad input (config, data, operating point), 3 a solver failure.
+    """
+    try:
+        code = main(argv)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+    except SolverError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(3)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    sys.exit(code or 0)
+
+
+class Progress:
+    """Timestamped progress lines on stderr, so stdout stays the report."""
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet
+        self.t0 = time.perf_counter()
+
+    def __call__(self, msg: str) -> None:
+        if not self.quiet:
+            print(f"[{time.perf_counter() - self.t0:6.2f} s] {msg}", file=sys.stderr, flush=True)

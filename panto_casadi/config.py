@@ -1,0 +1,280 @@
+"""Typed, validated configuration: YAML file → frozen dataclasses.
+
+Every field carries its unit in its docstring; angles are in degrees here (as in the configs)
+and converted to radians by the model. Loading fails with :class:`~panto_casadi.errors.InputError`
+whose one-line message starts with the key path, e.g.
+``pam.bodies.lower_arm.mass: must be > 0, got -3``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .errors import InputError
+
+
+def _positive(x):
+    return None if x > 0 else f"must be > 0, got {x:g}"
+
+
+def _nonnegative(x):
+    return None if x >= 0 else f"must be >= 0, got {x:g}"
+
+
+def _f(doc: str, check=None, default=dataclasses.MISSING):
+    """A config field: its docstring (meaning and unit) and an optional value check."""
+    return field(default=default, metadata={"doc": doc, "check": check})
+
+
+# --------------------------------------------------------------------------- PAM description
+
+
+@dataclass(frozen=True)
+class Link:
+    """A rigid arm turning about a joint axis (Table 1, bodies 1–4)."""
+
+    mass: float = _f("M_i, mass [kg]", _positive)
+    inertia: float = _f("J_i, moment of inertia about the body's reference axis [kg m^2]",
+                        _positive)
+    com: float = _f(
+        "distance of the centre of mass from the reference axis along the link's line [m]",
+        _nonnegative,
+    )
+
+
+@dataclass(frozen=True)
+class PointMass:
+    """A body in pure translation (Table 1, bodies 5 and 6)."""
+
+    mass: float = _f("mass [kg]", _positive)
+
+
+@dataclass(frozen=True)
+class Bodies:
+    lower_arm: Link = _f("body 1: lower arm, about axis 1 (pivot 1)")
+    lower_guide_rod: Link = _f("body 2: lower guide rod, about axis 2 (pivot 2)")
+    upper_arm_lever: Link = _f("body 3: upper-arm lever, about axis 3 (knee)")
+    upper_arm: Link = _f("body 4: equivalent upper-arm beam, about axis 3 (knee)")
+    panhead_support: PointMass = _f("body 5: panhead support M5 at the apex")
+    panhead: PointMass = _f("body 6: panhead unit M6 on the springs K7/D7")
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The first articulated quadrilateral (pivot 1, knee, lever end, pivot 2) and the upper arm.
+
+    Pivot 1 is the origin; x points horizontally towards the knee side, y up.
+    """
+
+    pivot2: tuple[float, float] = _f("(x, y) of pivot 2, the lower guide rod's base axis [m]")
+    R1: float = _f("lower-arm length, pivot 1 to knee axis 3 [m]", _positive)
+    R2: float = _f("lower guide rod length, pivot 2 to the lever end [m]", _positive)
+    R3: float = _f("upper-arm lever length, knee to the guide rod joint [m]", _positive)
+    R4: float = _f("equivalent upper-arm beam length, knee to the apex (M5 centre) [m]", _positive)
+    lever_angle_deg: float = _f("angle from the lever R3 to the upper-arm beam R4 [deg]")
+    assembly: int = _f("loop-closure branch of the quadrilateral: +1 or -1 [-]")
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One articulation's dissipation (Fig. 8): viscous coefficient and dry-friction level."""
+
+    viscous: float = _f("viscous coefficient D_j [N m s/rad]", _nonnegative)
+    dry: float = _f("dry-friction torque T_d,j [N m]", _nonnegative)
+
+
+@dataclass(frozen=True)
+class Joints:
+    joint1: Joint = _f("pivot 1: lower arm to base, rate alpha1_dot (D1)")
+    joint2: Joint = _f("pivot 2: lower guide rod to base, rate alpha2_dot (D2)")
+    joint3: Joint = _f("lever to guide rod, rate beta_dot (D3)")
+    joint4: Joint = _f("knee: lower arm to upper arm, rate gamma_dot (D4)")
+    joint5: Joint = _f("apex: upper arm to panhead support, rate alpha5_dot (D5)")
+
+
+@dataclass(frozen=True)
+class PanheadSprings:
+    K7: float = _f("compliance of the equivalent panhead spring [m/N]", _positive)
+    D7: float = _f("viscous coefficient of the panhead support damper [N s/m]", _nonnegative)
+    dry: float = _f("dry-friction force of the panhead guidance [N]", _nonnegative)
+
+
+@dataclass(frozen=True)
+class RaisingTorque:
+    """T_ext(alpha1) = T0 + slope * alpha1_deg: linear and decreasing (paper, Fig. 9)."""
+
+    T0: float = _f("torque at alpha1 = 0 [N m]")
+    slope: float = _f("dT_ext/dalpha1 [N m/deg]")
+
+
+@dataclass(frozen=True)
+class ContactLaw:
+    """F_y(alpha1) = 0 below alpha_c, F_y = slope * (alpha1 - alpha_c) above (paper, Fig. 9)."""
+
+    start_deg: float = _f("alpha_c, lower-arm angle at which the contact force begins [deg]")
+    slope: float = _f("dF_y/dalpha1 above alpha_c [N/deg]", _positive)
+
+
+@dataclass(frozen=True)
+class PAMConfig:
+    geometry: Geometry = _f("mechanism dimensions")
+    bodies: Bodies = _f("Table 1 masses and inertias with centres of mass")
+    joints: Joints = _f("joint dissipation D1-D5 and dry friction")
+    panhead_springs: PanheadSprings = _f("K7, D7 and the panhead dry friction")
+    range_deg: tuple[float, float] = _f("working range of alpha1: housed to maximum [deg]")
+    raising_torque: RaisingTorque = _f("T_ext(alpha1) law")
+    contact: ContactLaw = _f("F_y(alpha1) law defining the operating point")
+
+
+@dataclass(frozen=True)
+class StepConfig:
+    delta_Fy: float = _f("contact-force step at t = 0, applied at M6 [N]", default=-20.0)
+    horizon: float = _f("simulated time after the step [s]", _positive, default=20.0)
+    sample: float = _f("sampling period of the output waveform [s]", _positive, default=1e-3)
+    substeps: int = _f("integration steps per sample [-]", _positive, default=1)
+
+
+@dataclass(frozen=True)
+class Config:
+    name: str = _f("name of the pantograph; default output folder results/<name>/")
+    pam: PAMConfig = _f("the articulated model")
+    step: StepConfig = _f("the contact-force step test", default=StepConfig())
+    source: Path | None = _f("file the config was read from", default=None)
+
+    def validate(self) -> None:
+        """Cross-field checks that a single field cannot express."""
+        p = self.pam
+        lo, hi = p.range_deg
+        if not lo < hi:
+            raise InputError(f"pam.range_deg: housed angle must be below maximum, got {lo}, {hi}")
+        if p.geometry.assembly not in (-1, 1):
+            raise InputError(f"pam.geometry.assembly: must be +1 or -1, got {p.geometry.assembly}")
+        for name in ("lower_arm", "lower_guide_rod", "upper_arm_lever", "upper_arm"):
+            link = getattr(p.bodies, name)
+            # J about the axis = J_G + M com^2 with J_G > 0: the data must leave J_G positive.
+            if link.inertia <= link.mass * link.com**2:
+                raise InputError(
+                    f"pam.bodies.{name}.inertia: {link.inertia:g} kg m^2 is not above M*com^2 = "
+                    f"{link.mass * link.com**2:g} kg m^2 (radius of gyration smaller than com)"
+                )
+        if self.step.sample * 10 > self.step.horizon:
+            raise InputError("step.sample: must be at most a tenth of step.horizon")
+        if not math.isfinite(self.step.delta_Fy):
+            raise InputError("step.delta_Fy: must be finite")
+
+
+# --------------------------------------------------------------------------- generic loader
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(tp, value, path: str):
+    """Convert a YAML value to the annotated type, or raise InputError naming ``path``."""
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value, path)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None:
+            return None
+        return _convert(args[0], value, path)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple) or len(value) != len(args):
+            raise InputError(f"{path}: must be a list of {len(args)} numbers, got {value!r}")
+        return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"{path}: must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise InputError(f"{path}: must be finite, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{path}: must be an integer, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise InputError(f"{path}: must be a string, got {value!r}")
+        return value
+    if tp is Path:
+        return Path(value)
+    raise TypeError(f"unsupported config type {_type_name(tp)} at {path}")  # programming error
+
+
+def _build(cls, data, path: str):
+    where = path or "config"
+    if not isinstance(data, dict):
+        raise InputError(f"{where}: must be a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls) if f.name != "source"}
+    for key in data:
+        if key not in names:
+            options = ", ".join(sorted(names))
+            where = f"{path}.{key}" if path else str(key)
+            raise InputError(f"{where}: unknown key (expected one of {options})")
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name == "source":
+            continue
+        key = f"{path}.{f.name}" if path else f.name
+        if f.name not in data:
+            if f.default is dataclasses.MISSING:
+                raise InputError(f"{key}: missing")
+            continue
+        value = _convert(hints[f.name], data[f.name], key)
+        check = f.metadata.get("check")
+        if check is not None:
+            problem = check(value)
+            if problem:
+                raise InputError(f"{key}: {problem}")
+        kwargs[f.name] = value
+    return cls(**kwargs)
+
+
+def read_yaml(path: Path) -> dict:
+    """Read a YAML mapping, turning file and syntax problems into one-line InputErrors."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(e, "problem", None) or "malformed YAML"
+        raise InputError(f"{path}: malformed YAML{where}: {problem}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: must contain a YAML mapping at top level")
+    return data
+
+
+def from_dict(data: dict, source: Path | None = None) -> Config:
+    """Build and validate a Config from an already parsed mapping."""
+    cfg = _build(Config, data, "")
+    cfg = dataclasses.replace(cfg, source=source)
+    cfg.validate()
+    return cfg
+
+
+def load(path: Path) -> Config:
+    """Load and validate a config file."""
+    return from_dict(read_yaml(path), source=Path(path))
+
+
+def field_docs(cls) -> dict[str, str]:
+    """Field name → docstring, for help texts."""
+    return {f.name: f.metadata.get("doc", "") for f in dataclasses.fields(cls)}

@@ -1,0 +1,124 @@
+"""``python -m panto_casadi.pam CONFIG --out DIR``: the PAM's steady state and figures, and with
+``--step`` its response to the contact-force step."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import config as config_mod
+from . import fileio, kinematics, plots, steady
+from . import pam as pam_mod
+from .cli import Progress, default_out, parser, run
+from .pam import contact_force
+
+DESCRIPTION = """\
+Build the Pantograph Articulated Model (PAM, eqs. 1-7) of the pantograph described in CONFIG,
+solve its steady state (eq. 13) and write:
+  DIR/pam.json           operating point and the equivalent frame mass/stiffness at M5
+  DIR/torques.png        T_ext, T_g, T_fy and their sum over the working range (Fig. 9)
+  DIR/coefficients.png   J_alpha, h_alpha, k_y, h_y, D_alpha over the working range
+With --step also the response to the contact-force step of the config (Fig. 10):
+  DIR/pam_step.csv       t,alpha1_deg,y,y5  (s, deg, m, m; y5 from its steady state)
+  DIR/step.png           y5(t) and alpha1(t)
+and a "step" entry in pam.json. Exit status 2 on bad input, 3 on a solver failure."""
+
+
+def build_model(cfg: config_mod.Config, log=lambda m: None):
+    """Config → (PAM model, operating point), with the range checks of the config."""
+    kinematics.check_closure(cfg.pam)
+    log("deriving the Euler-Lagrange equations")
+    model = pam_mod.build(cfg.pam)
+    op = steady.solve(model)
+    log(f"steady state alpha1 = {op.alpha1_deg:.3f} deg, Y5 = {op.y5:.4f} m")
+    return model, op
+
+
+def range_curves(model, n: int = 241):
+    """Torques and coefficients of eq. (5)/(6) sampled over the working range."""
+    lo, hi = model.config.range_deg
+    deg = np.linspace(lo, hi, n)
+    a = ca.SX.sym("a")
+    T = model.torques(a, contact_force(model.config, a))
+    C = model.coefficients(a)
+    f = ca.Function("curves", [a], list(T) + list(C)).map(n)
+    out = [np.asarray(v).ravel() for v in f(np.deg2rad(deg))]
+    torques = dict(zip(("T_ext", "T_g", "T_fy"), out[:3]))
+    coeffs = dict(zip(("J_alpha", "h_alpha", "k_y", "h_y", "D_alpha"), out[3:]))
+    return deg, torques, coeffs
+
+
+def pam_summary(model, op: steady.OperatingPoint) -> dict:
+    return {
+        "operating_point": op.to_json(),
+        "equivalent": {
+            "mass_kg": op.mass_eq,
+            "stiffness_N_per_m": op.stiffness_eq,
+            "compliance_m_per_N": 1 / op.stiffness_eq,
+            "dy5_dalpha1_m_per_rad": op.s,
+        },
+    }
+
+
+def write_pam_outputs(out: Path, model, op, extra: dict | None = None) -> dict:
+    deg, T, C = range_curves(model)
+    summary = pam_summary(model, op)
+    if extra:
+        summary.update(extra)
+    fig = plots.torques(deg, T["T_ext"], T["T_g"], T["T_fy"], op.alpha1_deg,
+                        model.config.contact.start_deg)
+    fileio.save_figure(fig, out / "torques.png")
+    fig = plots.coefficients(deg, C, op.alpha1_deg)
+    fileio.save_figure(fig, out / "coefficients.png")
+    fileio.write_json(out / "pam.json", summary)
+    return summary
+
+
+def print_summary(cfg, op) -> None:
+    print(f"PAM steady state of {cfg.name} (eq. 13)")
+    print(f"  alpha1        {op.alpha1_deg:10.3f} deg")
+    print(f"  Y5 (M5 height){op.y5:10.4f} m")
+    print(f"  F_y contact   {op.contact_force:10.2f} N")
+    print(f"  T_ext         {op.T_ext:10.2f} N m")
+    print(f"  T_g           {op.T_g:10.2f} N m")
+    print(f"  T_fy          {op.T_fy:10.2f} N m")
+    print(f"  equivalent frame at M5: mass {op.mass_eq:.2f} kg, stiffness {op.stiffness_eq:.2f} N/m"
+          f" (compliance {1 / op.stiffness_eq:.4g} m/N)")
+
+
+def main(argv=None) -> int:
+    p = parser("python -m panto_casadi.pam", DESCRIPTION)
+    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/<config name>/)")
+    p.add_argument("--step", action="store_true",
+                   help="also simulate the contact-force step of the config's 'step' section")
+    p.add_argument("--undamped", action="store_true",
+                   help="with --step: simulate the undamped variant (no viscous or dry friction)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    args = p.parse_args(argv)
+    if args.undamped and not args.step:
+        p.error("--undamped needs --step")
+    log = Progress(args.quiet)
+    cfg = config_mod.load(args.config)
+    out = args.out or default_out(args.config, cfg.name)
+    model, op = build_model(cfg, log)
+    extra = {}
+    if args.step:
+        from .step import run_step_report
+
+        extra["step"] = run_step_report(cfg, model, op, out, undamped=args.undamped, log=log)
+    summary = write_pam_outputs(out, model, op, extra)
+    print_summary(cfg, op)
+    if "step" in summary:
+        print("step response:", json.dumps(summary["step"]))
+    print(f"wrote {out}/pam.json, torques.png, coefficients.png" +
+          (", pam_step.csv, step.png" if args.step else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    run(main)

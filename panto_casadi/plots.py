@@ -1,0 +1,77 @@
+"""Figures of the reports. Each function returns a matplotlib Figure; the caller saves it."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")  # headless: reports are files, never windows
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def torques(alpha1_deg, T_ext, T_g, T_fy, op_deg: float, contact_deg: float):
+    """The paper's Fig. 9: torque components of eq. (13) over the working range."""
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(alpha1_deg, T_ext, label=r"$T_{ext}$")
+    ax.plot(alpha1_deg, T_g, label=r"$T_g$")
+    ax.plot(alpha1_deg, T_fy, label=r"$T_{fy}$")
+    ax.plot(alpha1_deg, np.asarray(T_ext) + T_g + T_fy, "k", lw=2, label="sum")
+    ax.axhline(0, color="0.6", lw=0.8)
+    ax.axvline(contact_deg, color="0.6", ls=":", lw=1)
+    ax.axvline(op_deg, color="C3", ls="--", lw=1, label=rf"steady state {op_deg:.2f}°")
+    ax.set_xlabel(r"$\alpha_1$ [deg]")
+    ax.set_ylabel("torque [N m]")
+    ax.set_title("PAM torques about axis 1 (eq. 13)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def coefficients(alpha1_deg, coeffs: dict, op_deg: float):
+    """Coefficients of eq. (6) over the working range, one panel each."""
+    units = {"J_alpha": "kg m²", "h_alpha": "kg m²", "k_y": "kg m", "h_y": "kg m",
+             "D_alpha": "N m s/rad"}
+    labels = {"J_alpha": r"$J_\alpha$", "h_alpha": r"$h_\alpha$", "k_y": r"$k_y$",
+              "h_y": r"$h_y$", "D_alpha": r"$D_\alpha$"}
+    fig, axes = plt.subplots(len(coeffs), 1, figsize=(7, 1.7 * len(coeffs)), sharex=True)
+    for ax, (name, v) in zip(axes, coeffs.items()):
+        ax.plot(alpha1_deg, v)
+        ax.axvline(op_deg, color="C3", ls="--", lw=1)
+        ax.set_ylabel(f"{labels[name]} [{units[name]}]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel(r"$\alpha_1$ [deg]")
+    axes[0].set_title("PAM coefficients of eq. (6)")
+    fig.align_ylabels(axes)
+    return fig
+
+
+def step(t, y5, alpha1_deg, title: str):
+    """The step response: y5(t) - Y5 and alpha1(t)."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    a1.plot(t, 1e3 * np.asarray(y5), lw=0.8)
+    a1.set_ylabel(r"$y_5 - Y_5$ [mm]")
+    a1.set_title(title)
+    a1.grid(alpha=0.3)
+    a2.plot(t, alpha1_deg, lw=0.8, color="C1")
+    a2.set_ylabel(r"$\alpha_1$ [deg]")
+    a2.set_xlabel("t [s]")
+    a2.grid(alpha=0.3)
+    return fig
+
+
+def fit(t, y_ref, y_prm, title: str):
+    """The paper's Fig. 10: reference and fitted PRM waveform, and their residual."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True,
+                                 gridspec_kw={"height_ratios": [3, 1]})
+    a1.plot(t, 1e3 * np.asarray(y_ref), lw=1.2, label=r"reference $y_5$ (PAM)")
+    a1.plot(t, 1e3 * np.asarray(y_prm), "--", lw=1.0, label=r"PRM $y_1$")
+    a1.set_ylabel("displacement [mm]")
+    a1.set_title(title)
+    a1.legend(loc="best")
+    a1.grid(alpha=0.3)
+    a2.plot(t, 1e3 * (np.asarray(y_ref) - np.asarray(y_prm)), lw=0.8, color="C3")
+    a2.set_ylabel("residual [mm]")
+    a2.set_xlabel("t [s]")
+    a2.grid(alpha=0.3)
+    return fig
