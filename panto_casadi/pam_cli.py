@@ -30,7 +30,8 @@ and a "step" entry in pam.json. Exit status 2 on bad input, 3 on a solver failur
 def build_model(cfg: config_mod.Config, log=lambda m: None):
     """Config → (PAM model, operating point), with the range checks of the config."""
     kinematics.check_closure(cfg.pam)
-    log("deriving the Euler-Lagrange equations")
+    # Progress is logged only once a phase has succeeded, so a bad input's error stays the only
+    # line on stderr.
     model = pam_mod.build(cfg.pam)
     op = steady.solve(model)
     log(f"steady state alpha1 = {op.alpha1_deg:.3f} deg, Y5 = {op.y5:.4f} m")

@@ -1,0 +1,22 @@
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DSA150 = ROOT / "configs" / "dsa150.yaml"
+sys.path.insert(0, str(Path(__file__).parent))  # the tests' own reference implementations
+
+
+@pytest.fixture(scope="session")
+def dsa150():
+    from panto_casadi import config
+
+    return config.load(DSA150)
+
+
+@pytest.fixture(scope="session")
+def dsa150_model(dsa150):
+    from panto_casadi import pam
+
+    return pam.build(dsa150.pam)
