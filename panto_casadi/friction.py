@@ -1,0 +1,235 @@
+"""Fixed-iteration time stepper for mechanical systems with Coulomb (set-valued) dry friction.
+
+System (per step, ``u`` held constant)::
+
+    M(q) q'' = F(q, q', u) + diag(mu(q, u)) phi,     phi_i in -Sgn(q'_i),
+
+with ``mu_i >= 0`` the friction force/torque magnitude on coordinate ``i`` (``mu_i = 0`` is allowed
+and simply switches friction off). Units follow the caller's: if ``q`` is in m or rad, velocities
+are in m/s or rad/s, ``h`` in s, and the relaxation parameter sigma is in the units of ``q'``.
+
+Time discretization
+-------------------
+Implicit midpoint for the smooth forces, Moreau-type friction on the end velocity::
+
+    q1 = q0 + h (v0 + v1) / 2,         qm = (q0 + q1) / 2,   vm = (v0 + v1) / 2,
+    M(qm) (v1 - v0) = h F(qm, vm, u) + h diag(mu(qm, u)) phi,    phi_i in -Sgn(v1_i).
+
+Why: the users' systems are lightly damped (damping ratio ~ 0.001); implicit Euler would add
+numerical damping of the order of h*omega and bias identified dampers. Implicit midpoint is
+symmetric, A-stable and has |R(i omega h)| = 1: it neither adds nor removes energy from an undamped
+linear oscillator (quadratic invariants are conserved exactly). On nonlinear conservative systems
+it is neither exactly energy-conserving nor, in these velocity coordinates, symplectic, but being
+symmetric its energy error is O(h^2) and bounded, without drift (tested over 20 000 steps).
+Smooth motion is second order.
+
+The friction law is imposed on the END velocity v1 (as in Moreau's time stepping) rather than on
+vm: a stuck step then has v1 = 0 exactly and the stuck phase stays at rest; a condition on
+vm = (v0 + v1)/2 would instead make v alternate +-v0 from step to step. The price is the event
+resolution: a switch (reversal, stick, breakaway) is applied over the whole step in which it
+happens, so event times are first order in h. Positions and amplitudes lose less: at a reversal
+or a stop v = O(h), so the misplaced impulse costs only O(h^2) of energy (the Coulomb
+oscillator's turning-point amplitudes and rest position converge with order two, its stop time
+with order one). The friction impulse does negative work h*mu*phi.vm except at a reversal step,
+where it can be positive by O(h^2).
+
+Friction law as relaxed complementarity
+---------------------------------------
+Split v1 = a - b with a, b >= 0 (forward/backward slip) and use the slacks s+ = 1 + phi,
+s- = 1 - phi >= 0. The law is a*s+ = 0, b*s- = 0. Relaxing both products to sigma > 0 gives the
+central path  v1 (1 - phi^2) + 2 sigma phi = 0,  i.e.  phi = -v1 / (sigma + sqrt(sigma^2 + v1^2)),
+unique and with |phi| < 1. Unlike a fixed tanh smoothing (which makes a stuck body creep at a
+velocity set by the smoothing width), sigma is driven towards zero, so a stuck body sticks.
+
+The unknowns are (v1, phi, a, b): a primal-dual interior-point Newton iteration. Keeping a, b as
+separate iterates (rather than Newton on v1(1-phi^2) + 2 sigma phi = 0 alone, whose phi-derivative
+2(sigma - v1 phi) changes sign when the iterate has v1 phi > 0, e.g. right after a reversal) makes
+the condensed Jacobian  dR/dv1 + h diag(mu / D),  D = a/s+ + b/s- > 0,  as regular as the smooth
+midpoint Jacobian; the Newton system stays n x n. With mu_i = 0 the phi_i block decouples and
+v1_i follows the frictionless Newton iterate exactly (no division by mu, hence no NaN).
+
+Each step warm-starts phi from the previous step and runs a FIXED schedule: sigma falls
+geometrically from ``sigma0`` to ``sigma_min`` over the first iterations (each level starting from
+the last), a few more iterations stay at ``sigma_min``, and a final affine-scaling (sigma = 0)
+Newton step extrapolates the central path to its limit. For a strictly complementary solution that
+path is analytic in sigma, so the extrapolation removes the O(sigma_min) residual creep of a stuck
+coordinate and the O(sigma_min/|v1|) gap of a slipping phi to within O(sigma_min^2). The
+fraction-to-boundary rule (tau = 0.995) on (a, b, s+, s-) keeps |phi| < 1 during the iteration;
+it is applied per coordinate, and never to v1, which is unconstrained, so that one coordinate
+near its boundary does not stall the others. The last phi is clipped to [-1, 1]. Everything is
+plain SX with fmin/fmax: no rootfinder, no data-dependent Python branches, so the step can be
+code-generated.
+
+Convergence check: ``res`` is, in velocity units, the larger of ||M(qm)^-1 R_dyn||_inf (dynamics
+residual) and the natural residual of the friction law, ||lam - clip(lam - v1, -c, c)||_inf with
+c_i = h mu_i / M_ii and lam = c * phi. It is ~1e-12 or smaller after convergence; a step at an
+exactly degenerate event (v1 ~ 0 with |phi| ~ 1) may show a larger value.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+__all__ = ["build_step", "build_simulator"]
+
+_TAU = 0.995  # fraction-to-boundary: standard interior-point value
+_TINY = 1e-200  # guards divisions in the step-length ratio; never a physical magnitude
+
+
+def _max_step(x, dx):
+    """Largest step in (0, 1] with x + alpha*dx >= (1 - tau) x, elementwise (x > 0)."""
+    return ca.fmin(1.0, _TAU * x / ca.fmax(-dx, _TINY))
+
+
+def build_step(
+    q: ca.SX,
+    v: ca.SX,
+    u: ca.SX,
+    M: ca.SX,
+    F: ca.SX,
+    mu: ca.SX,
+    *,
+    name: str = "step",
+    sigma0: float = 1e-3,
+    sigma_min: float = 1e-12,
+    n_iter: int = 14,
+    n_homotopy: int | None = None,
+    phi_margin: float = 1e-3,
+) -> ca.Function:
+    """One step of the midpoint/Moreau scheme with relaxed-complementarity friction.
+
+    Args:
+        q, v: SX column symbols (n), generalized coordinates [m or rad] and velocities.
+        u: SX column symbol (m, may be empty), parameters held constant over the step.
+        M: n x n SX expression in (q, u), symmetric positive definite mass matrix.
+        F: n SX expression in (q, v, u), all smooth generalized forces.
+        mu: n SX expression in (q, u), friction magnitudes >= 0 (same units as F).
+        name: name of the returned Function.
+        sigma0: first relaxation level [units of v]; of the order of the smallest slip velocity
+            worth resolving at the start of a step.
+        sigma_min: last relaxation level [units of v]. At a degenerate event (breakaway or
+            stop: v1 -> 0 while |phi| -> 1) the relaxed solution is only O(sqrt(sigma)) close to
+            the exact one and the sigma = 0 extrapolation cannot help; 1e-12 keeps the residual
+            of such steps below ~1e-7 (1e-9 gives ~1e-6) at no cost elsewhere.
+        n_iter: total Newton iterations (homotopy plus iterations at sigma_min), not counting
+            the final sigma = 0 extrapolation step.
+        n_homotopy: iterations over which sigma falls from sigma0 to sigma_min (default: one per
+            decade, at most n_iter).
+        phi_margin: the warm-start phi is pulled this far inside (-1, 1) so the iteration starts
+            strictly interior.
+
+    Returns:
+        Function name(q, v, phi, u, h) -> (q_next, v_next, phi_next, res); phi is the friction
+        multiplier in [-1, 1] (pass phi_next into the next step), res the final residual [units
+        of v].
+    """
+    n = q.numel()
+    if not (0 < sigma_min <= sigma0):
+        raise ValueError("need 0 < sigma_min <= sigma0")
+    if n_iter < 1:
+        raise ValueError("n_iter must be >= 1")
+    if n_homotopy is None:
+        n_homotopy = max(1, round(math.log10(sigma0 / sigma_min)) + 1)
+    n_homotopy = min(int(n_homotopy), int(n_iter))
+
+    f_M = ca.Function("M", [q, u], [M])
+    f_F = ca.Function("F", [q, v, u], [F])
+    f_mu = ca.Function("mu", [q, u], [mu])
+
+    # Newton iteration as a Function of the iterate, built once and inlined n_iter times below.
+    w, phi, a, b = (ca.SX.sym(s, n) for s in ("w", "phi_i", "a", "b"))
+    h, sigma = ca.SX.sym("h"), ca.SX.sym("sigma")
+    qm = q + h / 4 * (v + w)
+    Mm, mum = f_M(qm, u), f_mu(qm, u)
+    R = ca.mtimes(Mm, w - v) - h * f_F(qm, (v + w) / 2, u) - h * mum * phi
+    J = ca.jacobian(R, w)
+
+    sp, sm = 1 + phi, 1 - phi
+    ra, rb = a * sp - sigma, b * sm - sigma
+    D = a / sp + b / sm
+    rt = -(w - a + b) - ra / sp + rb / sm
+    c = h * mum / D
+    dw = ca.solve(J + ca.diag(c), -R + c * rt)
+    dphi = (rt - dw) / D
+    da = (-ra - a * dphi) / sp
+    db = (-rb + b * dphi) / sm
+    alpha = ca.fmin(
+        ca.fmin(_max_step(a, da), _max_step(b, db)),
+        ca.fmin(_max_step(sp, dphi), _max_step(sm, -dphi)),
+    )
+    args = [q, v, u, h, w, phi, a, b, sigma]
+    newton = ca.Function(
+        "newton", args, [w + dw, phi + alpha * dphi, a + alpha * da, b + alpha * db]
+    )
+    affine = ca.Function("affine", args, [w + dw, ca.fmin(1, ca.fmax(-1, phi + dphi))])
+
+    # Residual of the unrelaxed step equations, in velocity units (see module docstring).
+    rv = ca.solve(Mm, R)
+    cm = h * mum / ca.diag(Mm)
+    lam = cm * phi
+    law = lam - ca.fmin(cm, ca.fmax(-cm, lam - w))
+    f_res = ca.Function("res", [q, v, u, h, w, phi], [ca.fmax(ca.norm_inf(rv), ca.norm_inf(law))])
+
+    # The step itself: warm start, fixed sigma schedule, affine extrapolation.
+    q0, v0, phi0 = (ca.SX.sym(s, n) for s in ("q", "v", "phi"))
+    u0, h0 = ca.SX.sym("u", u.numel()), ca.SX.sym("h")
+    p = ca.fmin(1 - phi_margin, ca.fmax(-(1 - phi_margin), phi0))
+    wk = v0
+    # a, b: central-path slips at sigma0 for the warm-start phi, plus the previous slip. This
+    # start is well centred (products >= sigma0) but not consistent with w = a - b; Newton
+    # removes that linear mismatch (infeasible start). Starting instead from a - b = v0 exactly
+    # converged measurably worse in the tests of this scheme (residuals 10-100x larger).
+    ak = sigma0 / (1 + p) + ca.fmax(v0, 0)
+    bk = sigma0 / (1 - p) + ca.fmax(-v0, 0)
+    ratio = sigma_min / sigma0
+    for k in range(n_iter):
+        s_k = sigma0 * ratio ** min(1.0, k / max(1, n_homotopy - 1))
+        wk, p, ak, bk = newton(q0, v0, u0, h0, wk, p, ak, bk, s_k)
+    wk, p = affine(q0, v0, u0, h0, wk, p, ak, bk, 0.0)
+    q1 = q0 + h0 / 2 * (v0 + wk)
+    res = f_res(q0, v0, u0, h0, wk, p)
+    return ca.Function(
+        name,
+        [q0, v0, phi0, u0, h0],
+        [q1, wk, p, res],
+        ["q", "v", "phi", "u", "h"],
+        ["q_next", "v_next", "phi_next", "res"],
+    )
+
+
+def build_simulator(
+    step: ca.Function,
+    n_steps: int,
+    name: str = "simulate",
+    *,
+    jit: bool = False,
+    compiler_flags: tuple[str, ...] = ("-O2",),
+) -> ca.Function:
+    """Run ``step`` n_steps times with u and h fixed (mapaccum).
+
+    Returns Function name(q0, v0, phi0, u, h) -> (Q, V, PHI, RES), each n x n_steps (RES
+    1 x n_steps): the states after each step. With ``jit=True`` the step is compiled by the
+    system C compiler when the simulator is built: for a 2-DOF nonlinear model this took ~0.5 s
+    and made 20 000 steps ~4x faster (0.03 s instead of 0.12 s in CasADi's virtual machine);
+    worth it for repeated calls, not for a single short run. Needs a C compiler (gcc/cc).
+    """
+    if jit:
+        ex = step.expand()  # the compiled code should be one flat SX algorithm
+        ins = ex.sx_in()
+        step = ca.Function(
+            step.name(),
+            ins,
+            ex.call(ins),
+            step.name_in(),
+            step.name_out(),
+            {"jit": True, "compiler": "shell", "jit_options": {"flags": list(compiler_flags)}},
+        )
+    acc = step.mapaccum(f"{name}_acc", n_steps, 3)
+    q0, v0, phi0 = (ca.MX.sym(s, step.size1_in(i)) for i, s in enumerate(("q0", "v0", "phi0")))
+    u, h = ca.MX.sym("u", step.size1_in(3)), ca.MX.sym("h")
+    out = acc(q0, v0, phi0, ca.repmat(u, 1, n_steps), ca.repmat(h, 1, n_steps))
+    return ca.Function(
+        name, [q0, v0, phi0, u, h], out, ["q0", "v0", "phi0", "u", "h"], ["Q", "V", "PHI", "RES"]
+    )
