@@ -97,6 +97,7 @@ def build_step(
     n_iter: int = 14,
     n_homotopy: int | None = None,
     phi_margin: float = 1e-3,
+    inline: bool = True,
 ) -> ca.Function:
     """One step of the midpoint/Moreau scheme with relaxed-complementarity friction.
 
@@ -119,6 +120,10 @@ def build_step(
             decade, at most n_iter).
         phi_margin: the warm-start phi is pulled this far inside (-1, 1) so the iteration starts
             strictly interior.
+        inline: build the step as one flat SX algorithm (fastest for small models). With
+            False the step is an MX Function that calls the Newton iteration n_iter times
+            instead of repeating it: for large models (the PAM's iteration is ~10^4
+            instructions) this keeps generated and JIT-compiled code n_iter times smaller.
 
     Returns:
         Function name(q, v, phi, u, h) -> (q_next, v_next, phi_next, res); phi is the friction
@@ -173,8 +178,9 @@ def build_step(
     f_res = ca.Function("res", [q, v, u, h, w, phi], [ca.fmax(ca.norm_inf(rv), ca.norm_inf(law))])
 
     # The step itself: warm start, fixed sigma schedule, affine extrapolation.
-    q0, v0, phi0 = (ca.SX.sym(s, n) for s in ("q", "v", "phi"))
-    u0, h0 = ca.SX.sym("u", u.numel()), ca.SX.sym("h")
+    sym = ca.SX.sym if inline else ca.MX.sym
+    q0, v0, phi0 = (sym(s, n) for s in ("q", "v", "phi"))
+    u0, h0 = sym("u", u.numel()), sym("h")
     p = ca.fmin(1 - phi_margin, ca.fmax(-(1 - phi_margin), phi0))
     wk = v0
     # a, b: central-path slips at sigma0 for the warm-start phi, plus the previous slip. This
@@ -216,12 +222,13 @@ def build_simulator(
     worth it for repeated calls, not for a single short run. Needs a C compiler (gcc/cc).
     """
     if jit:
-        ex = step.expand()  # the compiled code should be one flat SX algorithm
-        ins = ex.sx_in()
+        # An SX step compiles as one flat algorithm; an MX step (inline=False) keeps its calls
+        # to the Newton iteration, which is then compiled once.
+        ins = step.sx_in() if step.is_a("SXFunction") else step.mx_in()
         step = ca.Function(
             step.name(),
             ins,
-            ex.call(ins),
+            step.call(ins),
             step.name_in(),
             step.name_out(),
             {"jit": True, "compiler": "shell", "jit_options": {"flags": list(compiler_flags)}},

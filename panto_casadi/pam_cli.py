@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from . import config as config_mod
-from . import fileio, kinematics, plots, steady
+from . import fileio, kinematics, plots, steady, step
 from . import pam as pam_mod
 from .cli import Progress, default_out, parser, run
 from .pam import contact_force
@@ -78,6 +78,22 @@ def write_pam_outputs(out: Path, model, op, extra: dict | None = None) -> dict:
     return summary
 
 
+def step_files(resp: step.StepResponse) -> dict:
+    """The step's output files as name → writer, written only after every solve succeeded."""
+    kind = "undamped" if resp.undamped else "with damping and dry friction"
+    a_deg = np.rad2deg(resp.alpha1)
+
+    def csv(path):
+        fileio.write_csv(path, ["t", "alpha1_deg", "y", "y5"], [resp.t, a_deg, resp.y, resp.y5])
+
+    def png(path):
+        fig = plots.step(resp.t, resp.y5, a_deg,
+                         f"PAM response to a {resp.delta_Fy:g} N contact-force step ({kind})")
+        fileio.save_figure(fig, path)
+
+    return {"pam_step.csv": csv, "step.png": png}
+
+
 def print_summary(cfg, op) -> None:
     print(f"PAM steady state of {cfg.name} (eq. 13)")
     print(f"  alpha1        {op.alpha1_deg:10.3f} deg")
@@ -108,10 +124,16 @@ def main(argv=None) -> int:
     out = args.out or default_out(args.config, cfg.name)
     model, op = build_model(cfg, log)
     extra = {}
+    files = {}
     if args.step:
-        from .step import run_step_report
-
-        extra["step"] = run_step_report(cfg, model, op, out, undamped=args.undamped, log=log)
+        variant = "undamped " if args.undamped else ""
+        log(f"simulating the {variant}step of {cfg.step.delta_Fy:g} N for {cfg.step.horizon:g} s")
+        resp = step.run(cfg, undamped_variant=args.undamped, model=model, op=op)
+        log(f"step simulated in {resp.wall_s:.2f} s")
+        extra["step"] = resp.summary()
+        files = step_files(resp)
+    for name, write in files.items():
+        write(out / name)
     summary = write_pam_outputs(out, model, op, extra)
     print_summary(cfg, op)
     if "step" in summary:

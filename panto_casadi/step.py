@@ -1,0 +1,149 @@
+"""The PAM's response to a contact-force step from its steady state (paper, Figs. 8 and 10).
+
+From the steady state of eq. (13) the contact force at M6 jumps by ``delta_Fy`` at t = 0 and is
+then held, F_y(t) = F_y0 + delta_Fy: the contact line's reaction is assumed to act throughout
+(the paper's assumption), which is physical only while alpha1 stays above the contact angle; a
+step that takes the arm below it is refused. The PRM is later excited by the same force.
+
+Time stepping: implicit midpoint for the smooth forces with the joints' and the panhead's dry
+friction as relaxed complementarity driven to sigma_min (see :mod:`panto_casadi.friction`).
+Implicit midpoint adds no numerical damping, which matters here: the panhead mode's physical
+damping ratio is about 0.001 and implicit Euler at 1 ms would add about omega*h/2 = 0.018 and
+bias the identified D_c. The whole horizon runs as one CasADi ``mapaccum`` call.
+
+The undamped variant (all viscous coefficients and dry-friction levels zero) feeds the first
+identification stage.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .config import Config, PAMConfig
+from .errors import InputError, SolverError
+from .friction import build_simulator, build_step
+from .pam import PAM, POSITION_OUTPUTS
+from .pam import build as build_pam
+from .steady import OperatingPoint
+
+POS_Y5 = POSITION_OUTPUTS.index("y5")
+
+#: Largest accepted convergence residual of a time step [velocity units]; see friction.py.
+RES_TOL = 1e-6
+
+
+def undamped(pam: PAMConfig) -> PAMConfig:
+    """The same pantograph with every viscous coefficient and dry-friction level set to zero."""
+    j = pam.joints
+    zero = {f.name: dataclasses.replace(getattr(j, f.name), viscous=0.0, dry=0.0)
+            for f in dataclasses.fields(j)}
+    sp = dataclasses.replace(pam.panhead_springs, D7=0.0, dry=0.0)
+    return dataclasses.replace(pam, joints=dataclasses.replace(j, **zero), panhead_springs=sp)
+
+
+@dataclass(frozen=True)
+class StepResponse:
+    """Sampled response to the contact-force step."""
+
+    t: np.ndarray  #: sample times from the step [s]
+    alpha1: np.ndarray  #: lower-arm angle [rad]
+    y: np.ndarray  #: panhead spring deflection [m]
+    y5: np.ndarray  #: vertical displacement of the M5 centre from its steady state [m]
+    alpha1_dot: np.ndarray  #: lower-arm rate [rad/s]
+    y_dot: np.ndarray  #: panhead rate on its springs [m/s]
+    delta_Fy: float  #: applied step [N]
+    F_y0: float  #: static contact force before the step [N]
+    undamped: bool
+    wall_s: float  #: wall time of the time stepping [s]
+    max_res: float  #: largest step residual [velocity units]
+
+    def summary(self) -> dict:
+        return {
+            "delta_Fy_N": self.delta_Fy,
+            "alpha1_min_deg": float(np.rad2deg(self.alpha1.min())),
+            "alpha1_max_deg": float(np.rad2deg(self.alpha1.max())),
+            "y5_final_m": float(self.y5[-1]),
+            "undamped": self.undamped,
+            "samples": int(self.t.size),
+            "wall_s": self.wall_s,
+        }
+
+
+def step_function(model: PAM, **friction_options) -> ca.Function:
+    """One implicit-midpoint step of the PAM with dry friction; u = [F_y] [N]."""
+    F = model.Q - model.C - ca.mtimes(model.D, model.qd)
+    # The PAM's Newton iteration is large (~10^4 instructions): keep it a called Function.
+    friction_options.setdefault("inline", False)
+    return build_step(model.q, model.qd, ca.vertcat(model.F_y), model.M, F, model.mu,
+                      name="pam_step", **friction_options)
+
+
+def simulate(model: PAM, op: OperatingPoint, delta_Fy: float, horizon: float, sample: float,
+             substeps: int = 1, undamped: bool = False, jit: bool | None = None) -> StepResponse:
+    """Simulate the step ``delta_Fy`` [N] for ``horizon`` [s], sampled every ``sample`` [s].
+
+    ``jit`` compiles the time step with the system C compiler (default: when one is present);
+    CasADi's virtual machine is used otherwise.
+    """
+    n_samples = int(round(horizon / sample))
+    h = sample / substeps
+    if jit is None:
+        jit = shutil.which("gcc") is not None or shutil.which("cc") is not None
+    sim = build_simulator(step_function(model), n_samples * substeps, jit=jit)
+    F_y = op.contact_force + delta_Fy
+    t0 = time.perf_counter()
+    Q, V, _, RES = sim([op.alpha1, op.y], [0, 0], [0, 0], F_y, h)
+    wall = time.perf_counter() - t0
+    Q = Q.full()[:, substeps - 1::substeps]
+    V = np.hstack([np.zeros((2, 1)), V.full()[:, substeps - 1::substeps]])
+    res = RES.full().ravel()
+    # A step can drive the arm out of the mechanism's range, where the closure (and so the
+    # state) turns NaN: judge the range on the samples before that.
+    bad = np.flatnonzero(~np.isfinite(Q).all(axis=0))
+    n_ok = bad[0] if bad.size else Q.shape[1]
+    alpha1 = np.concatenate([[op.alpha1], Q[0, :n_ok]])
+    contact = model.config.contact.start_deg
+    low, high = np.rad2deg(alpha1.min()), np.rad2deg(alpha1.max())
+    if low < contact:
+        raise InputError(
+            f"step.delta_Fy: alpha1 falls to {low:.2f} deg, {contact - low:.2f} deg below the "
+            f"contact angle {contact:g} deg where the contact force would vanish; "
+            "use a smaller step"
+        )
+    top = model.config.range_deg[1]
+    if bad.size or high > top:
+        raise InputError(f"step.delta_Fy: alpha1 rises above the working range's {top:g} deg; "
+                         "use a smaller step")
+    max_res = float(np.max(res))
+    if max_res > RES_TOL:
+        raise SolverError(f"PAM step: time stepping did not converge (residual {max_res:.2e})")
+    y = np.concatenate([[op.y], Q[1]])
+    y5 = model.positions.map(alpha1.size)(alpha1, y)[POS_Y5].full().ravel()
+    return StepResponse(t=np.arange(alpha1.size) * sample, alpha1=alpha1, y=y, y5=y5 - op.y5,
+                        alpha1_dot=V[0], y_dot=V[1],
+                        delta_Fy=delta_Fy, F_y0=op.contact_force, undamped=undamped,
+                        wall_s=wall, max_res=max_res)
+
+
+def run(cfg: Config, undamped_variant: bool = False, model: PAM | None = None,
+        op: OperatingPoint | None = None, jit: bool | None = None) -> StepResponse:
+    """The config's step test; with ``undamped_variant`` on the undamped pantograph.
+
+    The undamped variant has the same steady state (friction and damping do not enter eq. 13).
+    """
+    from .steady import solve
+
+    pam = undamped(cfg.pam) if undamped_variant else cfg.pam
+    if model is None or undamped_variant:
+        model = build_pam(pam)
+    if op is None:
+        op = solve(model)
+    s = cfg.step
+    return simulate(model, op, s.delta_Fy, s.horizon, s.sample, s.substeps,
+                    undamped=undamped_variant, jit=jit)
