@@ -1,0 +1,64 @@
+"""Benchmark: 20 s of the default PAM step response at 1 ms (20 000 implicit-midpoint steps with
+complementarity friction). Target: <= 1 s wall for the simulation on a 2-core machine.
+
+Prints the median over several runs of the compiled simulator, the one-off build and JIT
+compile time, and one run in CasADi's virtual machine for comparison.
+
+    python benchmarks/bench_pam_step.py [--runs 7] [--config configs/dsa150.yaml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+from panto_casadi import config, pam, steady
+from panto_casadi.friction import build_simulator
+from panto_casadi.step import step_function
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", type=Path, default=ROOT / "configs" / "dsa150.yaml")
+    ap.add_argument("--runs", type=int, default=7)
+    ap.add_argument("--no-vm", action="store_true", help="skip the slow virtual-machine run")
+    args = ap.parse_args()
+    cfg = config.load(args.config)
+    t0 = time.perf_counter()
+    model = pam.build(cfg.pam)
+    op = steady.solve(model)
+    t_model = time.perf_counter() - t0
+    n = int(round(cfg.step.horizon / cfg.step.sample))
+    args_sim = ([op.alpha1, op.y], [0, 0], [0, 0], op.contact_force + cfg.step.delta_Fy,
+                cfg.step.sample)
+
+    t0 = time.perf_counter()
+    sim = build_simulator(step_function(model), n, jit=True)
+    t_compile = time.perf_counter() - t0
+    walls = []
+    for _ in range(args.runs):
+        t0 = time.perf_counter()
+        sim(*args_sim)
+        walls.append(time.perf_counter() - t0)
+    med = statistics.median(walls)
+    print(f"PAM step, {cfg.step.horizon:g} s at {cfg.step.sample * 1e3:g} ms = {n} steps")
+    print(f"  model + steady state      {t_model:8.3f} s")
+    print(f"  build + JIT compile       {t_compile:8.3f} s (once per model)")
+    print(f"  compiled simulation       {med:8.3f} s median of {args.runs} "
+          f"(min {min(walls):.3f}, max {max(walls):.3f}); {1e6 * med / n:.1f} us/step; "
+          f"target <= 1 s: {'met' if med <= 1.0 else 'NOT met'}")
+    if not args.no_vm:
+        vm = build_simulator(step_function(model), n, jit=False)
+        t0 = time.perf_counter()
+        vm(*args_sim)
+        t_vm = time.perf_counter() - t0
+        print(f"  virtual machine (no JIT)  {t_vm:8.3f} s, one run; compiled is "
+              f"{t_vm / med:.1f}x faster")
+
+
+if __name__ == "__main__":
+    main()
