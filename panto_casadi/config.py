@@ -142,14 +142,87 @@ class StepConfig:
 
 
 @dataclass(frozen=True)
+class MeasurementConfig:
+    """A measured step response to fit instead of the PAM's (a test-stand record)."""
+
+    csv: Path = _f("CSV file with a header row, relative to the config file")
+    static_contact_force_N: float = _f("static contact force before the step, F_y0 [N]")
+    force_step_N: float = _f("contact-force step delta_Fy applied at t = 0 [N]")
+    time_column: str = _f("name of the time column [s]", default="t")
+    displacement_column: str = _f(
+        "name of the frame-top displacement column, from its static position, up positive [m]",
+        default="y")
+
+
+@dataclass(frozen=True)
+class FixedPRM:
+    """The PRM's panhead branch, fixed during identification (paper: m_b = M6, K_d = K7,
+    D_d = D7)."""
+
+    m_b: float = _f("panhead mass [kg]", _positive)
+    K_d: float = _f("panhead spring compliance [m/N]", _positive)
+    D_d: float = _f("panhead damper [N s/m]", _nonnegative)
+
+
+@dataclass(frozen=True)
+class PRMGuess:
+    """Optional starting values of the estimated parameters (default: from the data)."""
+
+    m_a: float = _f("frame equivalent mass [kg]", _positive)
+    K_c: float = _f("frame equivalent compliance [m/N]", _positive)
+    D_c: float = _f("frame damper [N s/m]", _positive)
+    F_c: float = _f("frame dry-friction force [N]", _positive)
+
+
+@dataclass(frozen=True)
+class PRMSection:
+    fixed: FixedPRM | None = _f("m_b, K_d, D_d; default: M6, K7, D7 of the PAM", default=None)
+    guess: PRMGuess | None = _f("starting values; default: read off the waveforms", default=None)
+
+
+@dataclass(frozen=True)
+class IdentifySection:
+    """Settings of the identification NLPs (see panto_casadi.identify.IdentifyOptions)."""
+
+    shooting_interval_s: float = _f("shooting interval of the NLP [s]", _positive, default=0.02)
+    substeps: int = _f("collocation steps per shooting interval [-]", _positive, default=4)
+    sigmas: tuple[float, ...] = _f("complementarity relaxations of the homotopy, decreasing [-]",
+                                   default=(1e-2, 1e-4, 1e-6, 1e-8))
+    tol: float = _f("IPOPT tolerance [-]", _positive, default=1e-8)
+    max_iter: int = _f("IPOPT iteration limit per solve [-]", _positive, default=300)
+
+
+@dataclass(frozen=True)
 class Config:
-    name: str = _f("name of the pantograph; default output folder results/<name>/")
-    pam: PAMConfig = _f("the articulated model")
+    name: str | None = _f("name of the pantograph; default output folder results/<name>/ "
+                          "(default: the config file's stem)", default=None)
+    pam: PAMConfig | None = _f("the articulated model", default=None)
     step: StepConfig = _f("the contact-force step test", default=StepConfig())
+    measurement: MeasurementConfig | None = _f("a measured reference instead of the PAM",
+                                               default=None)
+    prm: PRMSection = _f("the reference model's fixed values and starting guess",
+                         default=PRMSection())
+    identify: IdentifySection = _f("identification settings", default=IdentifySection())
     source: Path | None = _f("file the config was read from", default=None)
 
     def validate(self) -> None:
         """Cross-field checks that a single field cannot express."""
+        if self.pam is None and self.measurement is None:
+            raise InputError("pam: missing (a config needs a 'pam' or a 'measurement' section)")
+        if self.pam is None and self.prm.fixed is None:
+            raise InputError("prm.fixed: missing (needed with a measurement and no 'pam')")
+        s = self.identify.sigmas
+        if not s or any(b > a for a, b in zip(s, s[1:])) or s[-1] > 1e-8 or s[-1] < 0:
+            raise InputError(
+                f"identify.sigmas: must decrease to a last value <= 1e-8, got {list(s)}")
+        if self.step.sample * 10 > self.step.horizon:
+            raise InputError("step.sample: must be at most a tenth of step.horizon")
+        if not math.isfinite(self.step.delta_Fy):
+            raise InputError("step.delta_Fy: must be finite")
+        if self.pam is not None:
+            self._validate_pam()
+
+    def _validate_pam(self) -> None:
         p = self.pam
         lo, hi = p.range_deg
         if not lo < hi:
@@ -164,10 +237,6 @@ class Config:
                     f"pam.bodies.{name}.inertia: {link.inertia:g} kg m^2 is not above M*com^2 = "
                     f"{link.mass * link.com**2:g} kg m^2 (radius of gyration smaller than com)"
                 )
-        if self.step.sample * 10 > self.step.horizon:
-            raise InputError("step.sample: must be at most a tenth of step.horizon")
-        if not math.isfinite(self.step.delta_Fy):
-            raise InputError("step.delta_Fy: must be finite")
 
 
 # --------------------------------------------------------------------------- generic loader
@@ -187,6 +256,11 @@ def _convert(tp, value, path: str):
         if value is None:
             return None
         return _convert(args[0], value, path)
+    if origin is tuple and typing.get_args(tp)[-1] is Ellipsis:
+        if not isinstance(value, list | tuple):
+            raise InputError(f"{path}: must be a list, got {value!r}")
+        item = typing.get_args(tp)[0]
+        return tuple(_convert(item, v, f"{path}[{i}]") for i, v in enumerate(value))
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list | tuple) or len(value) != len(args):
@@ -207,6 +281,8 @@ def _convert(tp, value, path: str):
             raise InputError(f"{path}: must be a string, got {value!r}")
         return value
     if tp is Path:
+        if not isinstance(value, str):
+            raise InputError(f"{path}: must be a file name, got {value!r}")
         return Path(value)
     raise TypeError(f"unsupported config type {_type_name(tp)} at {path}")  # programming error
 
@@ -265,7 +341,12 @@ def read_yaml(path: Path) -> dict:
 def from_dict(data: dict, source: Path | None = None) -> Config:
     """Build and validate a Config from an already parsed mapping."""
     cfg = _build(Config, data, "")
-    cfg = dataclasses.replace(cfg, source=source)
+    name = cfg.name or (Path(source).stem if source else "pantograph")
+    m = cfg.measurement
+    if m is not None and source is not None and not m.csv.is_absolute():
+        # data files are named relative to the config that names them
+        m = dataclasses.replace(m, csv=Path(source).parent / m.csv)
+    cfg = dataclasses.replace(cfg, name=name, measurement=m, source=source)
     cfg.validate()
     return cfg
 
