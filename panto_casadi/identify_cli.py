@@ -1,0 +1,170 @@
+"""``python -m panto_casadi.identify CONFIG``: the project's main job.
+
+PAM steady state → damped and undamped step responses → two-stage PRM identification → report.
+With a ``measurement`` section the reference is the measured waveform instead of the PAM's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+from . import config as config_mod
+from . import fileio, measurement, plots, step
+from .cli import Progress, default_out, parser, run
+from .identify import IdentifyOptions, IdentifyResult, Reference, identify
+from .prm import PRMParams
+
+#: The paper's Table 2, printed beside the identified values for comparison only.
+PAPER_TABLE2 = {"m_a": 15.5, "K_c": 0.01, "D_c": 0.62, "F_c": 0.81}
+UNITS = {"m_a": "kg", "K_c": "m/N", "D_c": "N s/m", "F_c": "N", "m_b": "kg", "K_d": "m/N",
+         "D_d": "N s/m"}
+
+DESCRIPTION = """\
+Identify the two-mass Pantograph Reference Model (PRM, eq. 12) of the pantograph in CONFIG:
+simulate the articulated model's (PAM) response to the contact-force step, undamped and damped,
+and fit the PRM's m_a, K_c, D_c, F_c to it (eq. 14) by a multiple-shooting NLP solved with
+IPOPT: stage 1 fits (m_a, K_c) undamped, stage 2 all four with the dry friction as a relaxed
+complementarity driven to sigma <= 1e-8. With a 'measurement' section in CONFIG the measured
+waveform is fitted instead. Writes to DIR:
+  result.json     status, stage1, prm, fit, solver (SI units, compliances in m/N)
+  waveforms.csv   t,y_ref,y1_prm (s, m, m)
+  fit.png         reference and PRM waveform with the residual (the paper's Fig. 10)
+  pam.json, torques.png, coefficients.png, pam_step.csv, step.png   (PAM reference only)
+Exit status: 0 ok, 2 bad input, 3 solver failure (result.json then has status "failed")."""
+
+
+def _options(cfg: config_mod.Config) -> IdentifyOptions:
+    s = cfg.identify
+    return IdentifyOptions(shooting_interval_s=s.shooting_interval_s, substeps=s.substeps,
+                           sigmas=tuple(s.sigmas), tol=s.tol, max_iter=s.max_iter)
+
+
+def _fixed(cfg: config_mod.Config) -> dict:
+    if cfg.prm.fixed is not None:
+        return dataclasses.asdict(cfg.prm.fixed)
+    p = cfg.pam
+    return {"m_b": p.bodies.panhead.mass, "K_d": p.panhead_springs.K7,
+            "D_d": p.panhead_springs.D7}
+
+
+def references(cfg: config_mod.Config, log):
+    """(damped reference, undamped reference or None, PAM outputs to write or {})."""
+    if cfg.measurement is not None:
+        ref = measurement.load(cfg.measurement)
+        log(f"measured reference: {ref.t.size} samples over {ref.t[-1]:.2f} s")
+        return ref, None, {}
+    from .pam_cli import build_model, step_files, write_pam_outputs
+
+    model, op = build_model(cfg, log)
+    log(f"simulating the PAM step of {cfg.step.delta_Fy:g} N, damped")
+    damped = step.run(cfg, model=model, op=op)
+    log(f"simulating the PAM step, undamped (stage 1 reference); damped took "
+        f"{damped.wall_s:.2f} s")
+    undamped = step.run(cfg, undamped_variant=True)
+    refs = [Reference(t=r.t, y=r.y5, delta_Fy=r.delta_Fy, F_y0=r.F_y0)
+            for r in (damped, undamped)]
+
+    def write_pam(out: Path):
+        for name, write in step_files(damped).items():
+            write(out / name)
+        write_pam_outputs(out, model, op, {"step": damped.summary(),
+                                           "step_undamped": undamped.summary()})
+
+    return refs[0], refs[1], {"pam": write_pam}
+
+
+def result_json(cfg, res: IdentifyResult) -> dict:
+    out = {"status": res.status, "config": str(cfg.source) if cfg.source else None,
+           "reference": "measurement" if cfg.measurement is not None else "pam"}
+    if res.message:
+        out["message"] = res.message
+    out["stage1"] = {k: res.stage1.get(k) for k in ("m_a", "K_c", "iterations", "wall_s",
+                                                     "source")}
+    if res.prm is not None:
+        out["prm"] = {**dataclasses.asdict(res.prm), "F_ext_N": res.F_ext_N}
+        out["paper_table2"] = PAPER_TABLE2
+    out["fit"] = res.fit
+    out["solver"] = {"iterations": res.solver.get("iterations"),
+                     "wall_s": res.solver.get("wall_s"),
+                     "build_s": res.solver.get("build_s"),
+                     "steps": res.solver.get("steps")}
+    return out
+
+
+def print_table(res: IdentifyResult) -> None:
+    p = res.prm
+    print(f"{'':6}{'identified':>14}{'paper Table 2':>16}{'deviation':>11}  unit")
+    for k in ("m_a", "K_c", "D_c", "F_c"):
+        v, ref = getattr(p, k), PAPER_TABLE2[k]
+        print(f"{k:6}{v:14.5g}{ref:16.5g}{100 * (v / ref - 1):+10.1f}%  {UNITS[k]}")
+    for k in ("m_b", "K_d", "D_d"):
+        print(f"{k:6}{getattr(p, k):14.5g}{'(fixed)':>16}{'':11}  {UNITS[k]}")
+    print(f"{'F_ext':6}{res.F_ext_N:14.5g}{'(eq. 15)':>16}{'':11}  N")
+    print(f"fit: rms {1e3 * res.fit['rms_m']:.3f} mm, nrmse {100 * res.fit['nrmse']:.2f} % of "
+          f"peak-to-peak; solver {res.solver['iterations']} IPOPT iterations, "
+          f"{res.solver['wall_s']:.2f} s")
+
+
+def _progress_line(log):
+    def cb(d: dict) -> None:
+        sigma = "" if d["sigma"] is None else f", sigma {d['sigma']:.0e}"
+        name = "stage 1 (m_a, K_c; undamped)" if d["stage"] == 1 else "stage 2 (all four)"
+        log(f"{name}{sigma}: {d['iterations']} iterations, objective {d['objective']:.4g}, "
+            f"{d['status']}, t = {d['wall_s']:.2f} s")
+    return cb
+
+
+def main(argv=None) -> int:
+    p = parser("python -m panto_casadi.identify", DESCRIPTION)
+    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/<config name>/)")
+    p.add_argument("--export", action="store_true",
+                   help="also export the identified PRM and the PAM as C code and .casadi "
+                        "files into DIR (see python -m panto_casadi.export --help)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    args = p.parse_args(argv)
+    log = Progress(args.quiet)
+    cfg = config_mod.load(args.config)
+    out = args.out or default_out(args.config, cfg.name)
+    damped, undamped, writers = references(cfg, log)
+    guess = None
+    if cfg.prm.guess is not None:
+        g = cfg.prm.guess
+        guess = PRMParams(m_a=g.m_a, K_c=g.K_c, D_c=g.D_c, F_c=g.F_c, **_fixed(cfg))
+    res = identify(damped, _fixed(cfg), undamped=undamped, options=_options(cfg), guess=guess,
+                   progress=_progress_line(log))
+    if res.status != "ok":
+        fileio.write_json(out / "result.json", result_json(cfg, res))
+        print(f"error: identification failed: {res.message}; wrote {out}/result.json",
+              file=sys.stderr)
+        return 3
+    for write in writers.values():
+        write(out)
+    fileio.write_csv(out / "waveforms.csv", ["t", "y_ref", "y1_prm"], [res.t, res.y_ref,
+                                                                     res.y_fit])
+    source = "PAM" if cfg.measurement is None else "measurement"
+    fig = plots.fit(res.t, res.y_ref, res.y_fit,
+                    f"{cfg.name}: PRM fitted to the {source} step response "
+                    f"(nrmse {100 * res.fit['nrmse']:.2f} %)")
+    fileio.save_figure(fig, out / "fit.png")
+    exported = []
+    if args.export:
+        from .export import export_all
+
+        log("exporting C code and .casadi files")
+        exported = export_all(cfg, res.prm, out, log=log)
+    fileio.write_json(out / "result.json", result_json(cfg, res))
+    print(f"PRM of {cfg.name} identified from the {source} step response "
+          f"(delta_Fy = {damped.delta_Fy:g} N)")
+    print_table(res)
+    print(f"wrote {out}/result.json, waveforms.csv, fit.png"
+          + (", pam.json, torques.png, coefficients.png, pam_step.csv, step.png" if writers
+             else "") + (f", {len(exported)} exported files" if exported else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    run(main)
