@@ -98,7 +98,7 @@ class IdentifyOptions:
     """Collocation steps per shooting interval for the smooth dynamics [-]. They cost nothing
     in NLP size (the transition matrix is multiplied out); the phase error per step is about
     (omega h / substeps)^5 / 720 for the panhead mode (omega ~ 50 rad/s)."""
-    sigmas: tuple[float, ...] = (1e-2, 1e-4, 1e-6, 1e-8)
+    sigmas: tuple[float, ...] = (1e-2, 1e-5, 1e-8)
     """Complementarity relaxations of stage 2, solved in turn, each warm-started [-]."""
     tol: float = 1e-8
     """IPOPT ``tol`` (scaled NLP error) [-]."""
@@ -144,8 +144,8 @@ class IdentifyResult:
     message: str
     """Empty when ok; else names the stage (and sigma) and IPOPT's return status."""
     stage1: dict
-    """{m_a [kg], K_c [m/N], source ("undamped fit", "waveform" or "guess"), iterations,
-    wall_s [s]}."""
+    """{m_a [kg], K_c [m/N], source ("undamped fit", "waveform" or "guess + damped fit"),
+    iterations, wall_s [s]}."""
     prm: PRMParams | None
     """Identified PRM (fixed m_b, K_d, D_d included); None when failed."""
     F_ext_N: float | None
@@ -590,9 +590,10 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
     """Fit m_a, K_c, D_c, F_c of the PRM to the damped reference (two stages, see module doc).
 
     fixed holds m_b [kg], K_d [m/N], D_d [N s/m]. guess (optional) replaces the data-based
-    starting values: its (m_a, K_c) start stage 1 (or stand in for it without an undamped
-    reference) and its (D_c, F_c) start stage 2. progress, if given, is called after every
-    IPOPT solve with {stage, sigma, iterations, objective, wall_s, status}.
+    starting values: its (m_a, K_c) start the stage-1 fit (to the undamped reference, or
+    without one to the damped reference) and its (D_c, F_c) start stage 2. progress, if given,
+    is called after every IPOPT solve with {stage, sigma, iterations, objective, wall_s,
+    status}. Bad inputs raise InputError; a solver failure is returned as status "failed".
     """
     options.validate()
     damped.validate("damped")
@@ -631,29 +632,31 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
     # ---- stage 1: (m_a*, K_c*)
     t1 = time.perf_counter()
     stage1 = {"iterations": 0}
-    if undamped is not None:
+    if undamped is not None or guess is not None:
+        # With a user guess but no undamped reference, the undamped PRM is fitted to the
+        # damped waveform instead: its frequency and mean level still pin (m_a, K_c) down
+        # well enough for stage 2, far better than a guess that may be off by a factor 3.
+        ref1 = undamped if undamped is not None else damped
         if guess is not None:
             start = np.array([guess.m_a, guess.K_c])
         else:
-            e1 = waveform_estimates(undamped, fx["m_b"], fx["K_d"])
+            e1 = waveform_estimates(ref1, fx["m_b"], fx["K_d"])
             start = np.array([e1["m_a"], e1["K_c"]])
-        grid1 = _grid(undamped, options.shooting_interval_s, fx["m_b"], fx["K_d"])
+        grid1 = _grid(ref1, options.shooting_interval_s, fx["m_b"], fx["K_d"])
         tb = time.perf_counter()
-        nlp1 = _build(1, grid1, undamped, fx, start, options)
+        nlp1 = _build(1, grid1, ref1, fx, start, options)
         build_s += time.perf_counter() - tb
         sol = nlp1.cold(x0=_seed(1, grid1, np.ones(2)), lbx=nlp1.lbx, ubx=nlp1.ubx,
                         lbg=nlp1.lbg, ubg=nlp1.ubg)
         st = nlp1.cold.stats()
         total_iter += int(st.get("iter_count", 0))
         report(1, None, st, float(sol["f"]))
-        stage1.update(iterations=int(st.get("iter_count", 0)), source="undamped fit")
+        stage1.update(iterations=int(st.get("iter_count", 0)),
+                      source="undamped fit" if undamped is not None else "guess + damped fit")
         if st["return_status"] not in _IPOPT_OK:
             stage1["wall_s"] = time.perf_counter() - t1
             return failed(f"stage 1: IPOPT returned {st['return_status']}", stage1)
         m_a1, K_c1 = (np.asarray(sol["x"][:2]).ravel() * start).tolist()
-    elif guess is not None:
-        m_a1, K_c1 = guess.m_a, guess.K_c
-        stage1["source"] = "guess"
     else:
         m_a1, K_c1 = est["m_a"], est["K_c"]
         stage1["source"] = "waveform"
