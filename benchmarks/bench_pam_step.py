@@ -33,7 +33,7 @@ def main() -> None:
     op = steady.solve(model)
     t_model = time.perf_counter() - t0
     n = int(round(cfg.step.horizon / cfg.step.sample))
-    args_sim = ([op.alpha1, op.y], [0, 0], [0, 0], op.contact_force + cfg.step.delta_Fy,
+    args_sim = ([op.alpha1, op.y], [0, 0], [0, 0], [op.contact_force + cfg.step.delta_Fy, 1.0],
                 cfg.step.sample)
 
     t0 = time.perf_counter()

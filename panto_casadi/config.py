@@ -182,14 +182,15 @@ class PRMSection:
 
 @dataclass(frozen=True)
 class IdentifySection:
-    """Settings of the identification NLPs (see panto_casadi.identify.IdentifyOptions)."""
+    """Settings of the identification NLPs; unset fields keep the defaults of
+    panto_casadi.identify.IdentifyOptions."""
 
-    shooting_interval_s: float = _f("shooting interval of the NLP [s]", _positive, default=0.02)
-    substeps: int = _f("collocation steps per shooting interval [-]", _positive, default=4)
-    sigmas: tuple[float, ...] = _f("complementarity relaxations of the homotopy, decreasing [-]",
-                                   default=(1e-2, 1e-4, 1e-6, 1e-8))
-    tol: float = _f("IPOPT tolerance [-]", _positive, default=1e-8)
-    max_iter: int = _f("IPOPT iteration limit per solve [-]", _positive, default=300)
+    shooting_interval_s: float | None = _f("shooting interval of the NLP [s]", default=None)
+    substeps: int | None = _f("collocation steps per shooting interval [-]", default=None)
+    sigmas: tuple[float, ...] | None = _f(
+        "complementarity relaxations of the homotopy, decreasing to <= 1e-8 [-]", default=None)
+    tol: float | None = _f("IPOPT tolerance [-]", default=None)
+    max_iter: int | None = _f("IPOPT iteration limit per solve [-]", default=None)
 
 
 @dataclass(frozen=True)
@@ -211,10 +212,6 @@ class Config:
             raise InputError("pam: missing (a config needs a 'pam' or a 'measurement' section)")
         if self.pam is None and self.prm.fixed is None:
             raise InputError("prm.fixed: missing (needed with a measurement and no 'pam')")
-        s = self.identify.sigmas
-        if not s or any(b > a for a, b in zip(s, s[1:])) or s[-1] > 1e-8 or s[-1] < 0:
-            raise InputError(
-                f"identify.sigmas: must decrease to a last value <= 1e-8, got {list(s)}")
         if self.step.sample * 10 > self.step.horizon:
             raise InputError("step.sample: must be at most a tenth of step.horizon")
         if not math.isfinite(self.step.delta_Fy):

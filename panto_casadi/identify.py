@@ -702,3 +702,10 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
         fit={"rms_m": rms, "nrmse": rms / float(np.ptp(damped.y))},
         solver={"iterations": total_iter, "wall_s": wall, "build_s": build_s, "steps": steps},
         t=t, y_ref=np.asarray(damped.y), y_fit=y_fit)
+
+
+if __name__ == "__main__":
+    from .cli import run
+    from .identify_cli import main
+
+    run(main)

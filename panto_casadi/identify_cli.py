@@ -13,6 +13,7 @@ from pathlib import Path
 from . import config as config_mod
 from . import fileio, measurement, plots, step
 from .cli import Progress, default_out, parser, run
+from .errors import InputError
 from .identify import IdentifyOptions, IdentifyResult, Reference, identify
 from .prm import PRMParams
 
@@ -36,9 +37,14 @@ Exit status: 0 ok, 2 bad input, 3 solver failure (result.json then has status "f
 
 
 def _options(cfg: config_mod.Config) -> IdentifyOptions:
-    s = cfg.identify
-    return IdentifyOptions(shooting_interval_s=s.shooting_interval_s, substeps=s.substeps,
-                           sigmas=tuple(s.sigmas), tol=s.tol, max_iter=s.max_iter)
+    """The config's identify section over IdentifyOptions' defaults; problems name the key."""
+    given = {k: v for k, v in dataclasses.asdict(cfg.identify).items() if v is not None}
+    opts = dataclasses.replace(IdentifyOptions(), **given)
+    try:
+        opts.validate()
+    except InputError as e:
+        raise InputError(f"identify.{e}") from None
+    return opts
 
 
 def _fixed(cfg: config_mod.Config) -> dict:
@@ -62,7 +68,7 @@ def references(cfg: config_mod.Config, log):
     damped = step.run(cfg, model=model, op=op)
     log(f"simulating the PAM step, undamped (stage 1 reference); damped took "
         f"{damped.wall_s:.2f} s")
-    undamped = step.run(cfg, undamped_variant=True)
+    undamped = step.run(cfg, undamped_variant=True, model=model, op=op)
     refs = [Reference(t=r.t, y=r.y5, delta_Fy=r.delta_Fy, F_y0=r.F_y0)
             for r in (damped, undamped)]
 

@@ -12,7 +12,8 @@ damping ratio is about 0.001 and implicit Euler at 1 ms would add about omega*h/
 bias the identified D_c. The whole horizon runs as one CasADi ``mapaccum`` call.
 
 The undamped variant (all viscous coefficients and dry-friction levels zero) feeds the first
-identification stage.
+identification stage. It is the same compiled simulator with a dissipation factor kappa = 0
+(an input, kappa = 1 for the real pantograph), so the JIT compilation is paid once per model.
 """
 
 from __future__ import annotations
@@ -76,29 +77,46 @@ class StepResponse:
 
 
 def step_function(model: PAM, **friction_options) -> ca.Function:
-    """One implicit-midpoint step of the PAM with dry friction; u = [F_y] [N]."""
-    F = model.Q - model.C - ca.mtimes(model.D, model.qd)
+    """One implicit-midpoint step of the PAM with dry friction.
+
+    u = [F_y, kappa]: the held contact force [N] and a factor on every viscous coefficient and
+    dry-friction level [-] (1: the config's pantograph, 0: its undamped variant).
+    """
+    kappa = ca.SX.sym("kappa")
+    F = model.Q - model.C - kappa * ca.mtimes(model.D, model.qd)
     # The PAM's Newton iteration is large (~10^4 instructions): keep it a called Function.
     friction_options.setdefault("inline", False)
-    return build_step(model.q, model.qd, ca.vertcat(model.F_y), model.M, F, model.mu,
-                      name="pam_step", **friction_options)
+    return build_step(model.q, model.qd, ca.vertcat(model.F_y, kappa), model.M, F,
+                      kappa * model.mu, name="pam_step", **friction_options)
+
+
+_SIMULATORS: dict = {}
+
+
+def _simulator(model: PAM, n_steps: int, jit: bool) -> ca.Function:
+    """The model's simulator over n_steps, built (and compiled) once per model."""
+    key = (id(model), n_steps, jit)
+    if key not in _SIMULATORS:
+        _SIMULATORS[key] = (model, build_simulator(step_function(model), n_steps, jit=jit))
+    return _SIMULATORS[key][1]
 
 
 def simulate(model: PAM, op: OperatingPoint, delta_Fy: float, horizon: float, sample: float,
              substeps: int = 1, undamped: bool = False, jit: bool | None = None) -> StepResponse:
     """Simulate the step ``delta_Fy`` [N] for ``horizon`` [s], sampled every ``sample`` [s].
 
-    ``jit`` compiles the time step with the system C compiler (default: when one is present);
-    CasADi's virtual machine is used otherwise.
+    ``undamped`` switches every viscous and dry-friction term off. ``jit`` compiles the time
+    step with the system C compiler (default: when one is present); CasADi's virtual machine is
+    used otherwise.
     """
     n_samples = int(round(horizon / sample))
     h = sample / substeps
     if jit is None:
         jit = shutil.which("gcc") is not None or shutil.which("cc") is not None
-    sim = build_simulator(step_function(model), n_samples * substeps, jit=jit)
-    F_y = op.contact_force + delta_Fy
+    sim = _simulator(model, n_samples * substeps, jit)
+    u = [op.contact_force + delta_Fy, 0.0 if undamped else 1.0]
     t0 = time.perf_counter()
-    Q, V, _, RES = sim([op.alpha1, op.y], [0, 0], [0, 0], F_y, h)
+    Q, V, _, RES = sim([op.alpha1, op.y], [0, 0], [0, 0], u, h)
     wall = time.perf_counter() - t0
     Q = Q.full()[:, substeps - 1::substeps]
     V = np.hstack([np.zeros((2, 1)), V.full()[:, substeps - 1::substeps]])
@@ -139,9 +157,8 @@ def run(cfg: Config, undamped_variant: bool = False, model: PAM | None = None,
     """
     from .steady import solve
 
-    pam = undamped(cfg.pam) if undamped_variant else cfg.pam
-    if model is None or undamped_variant:
-        model = build_pam(pam)
+    if model is None:
+        model = build_pam(cfg.pam)
     if op is None:
         op = solve(model)
     s = cfg.step
