@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import tempfile
@@ -100,7 +101,7 @@ PRM_CONTRACT = """\
 
 PAM_CONTRACT = """\
 /*
- * Pantograph Articulated Model (PAM, eqs. 5-7) of "{name}", generated C; the config's masses,
+ * Pantograph Articulated Model (PAM, eqs. 5-7) of "{model}", generated C; the config's masses,
  * geometry, springs and dampers are built in.
  *
  *   pam_ode(x, u)      -> xdot     eq. (7) with dry joint friction -mu(alpha1)*sign(rate)
@@ -199,9 +200,19 @@ def build_prm_step(method: str | None = None, **step_options) -> ca.Function:
     return ca.Function("prm_step", ins, [x_next], ["x", "u", "p", "h"], ["x_next"])
 
 
+def _dense(f: ca.Function) -> ca.Function:
+    """f with every output dense: the C contract promises plain column-major arrays, while a
+    Jacobian such as prm_linear's A keeps only its structural nonzeros."""
+    ins = f.sx_in()
+    if not all(i.sparsity().is_dense() for i in ins):
+        raise ValueError(f"{f.name()}: inputs must be dense")
+    outs = [ca.densify(o) for o in f.call(ins)]
+    return ca.Function(f.name(), ins, outs, f.name_in(), f.name_out())
+
+
 def build_prm_functions(**step_options) -> list[ca.Function]:
-    """The three PRM Functions of the public contract, in header order."""
-    return [prm_ode(), build_prm_step(**step_options), prm_linear()]
+    """The three PRM Functions of the public contract, in header order, dense outputs."""
+    return [_dense(f) for f in (prm_ode(), build_prm_step(**step_options), prm_linear())]
 
 
 def build_pam_functions(pam_config: PAMConfig) -> list[ca.Function]:
@@ -225,7 +236,7 @@ def build_pam_functions(pam_config: PAMConfig) -> list[ca.Function]:
     a = ca.SX.sym("alpha1")
     coeffs = list(pam.coefficients(a)) + [pam.torques(a, 0)[1]]
     names = ["J_alpha", "h_alpha", "k_y", "h_y", "D_alpha", "T_g"]
-    return [ode, ca.Function("pam_coeffs", [a], coeffs, ["alpha1"], names)]
+    return [_dense(ode), _dense(ca.Function("pam_coeffs", [a], coeffs, ["alpha1"], names))]
 
 
 def params_header(prm: PRMParams, h: float = DEFAULT_H) -> str:
@@ -242,29 +253,35 @@ def params_header(prm: PRMParams, h: float = DEFAULT_H) -> str:
     )
 
 
-def _size_lines(funcs: list[ca.Function]) -> str:
-    lines = []
-    for f in funcs:
-        lines.append(f" *   {f.name():<11} sz_arg {f.sz_arg()}, sz_res {f.sz_res()}, "
-                     f"sz_iw {f.sz_iw()}, sz_w {f.sz_w()}")
-    return "\n".join(lines)
+_SIZE_KEYS = ("arg", "res", "iw", "w")
 
 
-def _size_macros(funcs: list[ca.Function]) -> str:
+def _work_sizes(c_text: str, name: str) -> dict[str, int]:
+    """The sizes that the generated ``name_work`` reports. These, not the Function's sz_w(), are
+    the C contract: the generated code keeps SX intermediates in local variables and often
+    needs no w at all, while sz_w() is the virtual machine's need."""
+    body = re.search(rf"int {name}_work\(.*?\{{(.*?)\}}", c_text, re.S).group(1)
+    return {k: int(re.search(rf"\*sz_{k} = (\d+);", body).group(1)) for k in _SIZE_KEYS}
+
+
+def _size_lines(sizes: dict[str, dict[str, int]]) -> str:
+    return "\n".join(f" *   {n:<11} " + ", ".join(f"sz_{k} {s[k]}" for k in _SIZE_KEYS)
+                     for n, s in sizes.items())
+
+
+def _size_macros(sizes: dict[str, dict[str, int]]) -> str:
     """Compile-time work sizes, for stack-allocated arrays in controller code."""
     out = ["", "/* Work sizes as compile-time constants: the *_work results, at least 1 "
-           "(ISO C). */"]
-    for f in funcs:
-        up = f.name().upper()
-        for what, n in (("ARG", f.sz_arg()), ("RES", f.sz_res()), ("IW", f.sz_iw()),
-                        ("W", f.sz_w())):
-            # A zero-length array is not ISO C: round the sizes up to at least 1.
-            out.append(f"#define {up}_SZ_{what} {max(1, n)}")
+           "(ISO C has no zero-length arrays). */"]
+    for n, s in sizes.items():
+        out += [f"#define {n.upper()}_SZ_{k.upper()} {max(1, s[k])}" for k in _SIZE_KEYS]
     return "\n".join(out) + "\n"
 
 
-def _generate(name: str, funcs: list[ca.Function], contract: str) -> dict[str, str]:
-    """Generated C of funcs as {file name: text}, the contract prepended to the header."""
+def _generate(name: str, funcs: list[ca.Function], contract: str,
+              **fmt) -> dict[str, str]:
+    """Generated C of funcs as {file name: text}, the contract (formatted with fmt and the work
+    sizes) and size macros prepended to the header."""
     cg = ca.CodeGenerator(name, {"with_header": True, "casadi_real": "double"})
     for f in funcs:
         cg.add(f)
@@ -272,8 +289,10 @@ def _generate(name: str, funcs: list[ca.Function], contract: str) -> dict[str, s
         cg.generate(d + os.sep)
         c_text = Path(d, f"{name}.c").read_text()
         h_text = Path(d, f"{name}.h").read_text()
+    sizes = {f.name(): _work_sizes(c_text, f.name()) for f in funcs}
     guard = f"{name.upper()}_GENERATED_H"
-    h_text = (contract + f"#ifndef {guard}\n#define {guard}\n" + _size_macros(funcs) + "\n"
+    h_text = (contract.format(sizes=_size_lines(sizes), **fmt)
+              + f"#ifndef {guard}\n#define {guard}\n" + _size_macros(sizes) + "\n"
               + h_text + f"\n#endif /* {guard} */\n")
     return {f"{name}.c": c_text, f"{name}.h": h_text}
 
@@ -281,12 +300,10 @@ def _generate(name: str, funcs: list[ca.Function], contract: str) -> dict[str, s
 def generated_sources(prm_funcs: list[ca.Function], pam_funcs: list[ca.Function] | None,
                       pam_name: str = "") -> dict[str, str]:
     """All C sources of an export as {file name: text}."""
-    n_ops = prm_funcs[1].n_instructions()
-    files = _generate("prm", prm_funcs,
-                      PRM_CONTRACT.format(g=G, n_ops=n_ops, sizes=_size_lines(prm_funcs)))
+    files = _generate("prm", prm_funcs, PRM_CONTRACT, g=G,
+                      n_ops=prm_funcs[1].n_instructions())
     if pam_funcs:
-        files.update(_generate("pam", pam_funcs,
-                               PAM_CONTRACT.format(name=pam_name, sizes=_size_lines(pam_funcs))))
+        files.update(_generate("pam", pam_funcs, PAM_CONTRACT, model=pam_name))
     return files
 
 
@@ -303,10 +320,16 @@ def _compile_so(c_files: list[Path], target: Path, compiler: str) -> None:
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed:\n{r.stderr}")
+        _readable(Path(tmp), executable=True)
         os.replace(tmp, target)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _readable(path: Path, executable: bool = False) -> None:
+    """Temporary files are created 0600; exported files are meant to be shared."""
+    os.chmod(path, 0o755 if executable else 0o644)
 
 
 def _save_function(f: ca.Function, path: Path) -> None:
@@ -314,32 +337,45 @@ def _save_function(f: ca.Function, path: Path) -> None:
     os.close(fd)
     try:
         f.save(tmp)
+        _readable(Path(tmp))
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
 
 
+class Exported(list):
+    """The written paths (a list), plus ``notes``: what was left out and why."""
+
+    def __init__(self, paths=(), notes=()):
+        super().__init__(paths)
+        self.notes: list[str] = list(notes)
+
+
 def export_all(cfg, prm: PRMParams, out: Path, log: Callable[[str], None] = lambda m: None,
-               h: float = DEFAULT_H) -> list[Path]:
+               h: float = DEFAULT_H) -> Exported:
     """Write the export of ``prm`` (and of cfg's PAM, when it has one) into ``out``.
 
     Writes out/c/prm.c, prm.h, prm_params.h, [pam.c, pam.h], out/<function>.casadi and, when a
-    C compiler is found, out/libpanto_models.so. Returns the written paths; a missing compiler
-    is reported through ``log`` (not an error).
+    C compiler is found, out/libpanto_models.so. Returns the written paths; a config without a
+    PAM or a missing compiler is not an error: it is reported through ``log`` and in the
+    result's ``notes``.
     """
     out = Path(out)
     cdir = out / "c"
     cdir.mkdir(parents=True, exist_ok=True)
     prm_funcs = build_prm_functions()
     pam_funcs = build_pam_functions(cfg.pam) if cfg.pam is not None else None
+    written = Exported()
     if pam_funcs is None:
-        log("config has no 'pam' section (measured reference): exporting the PRM only")
-    written = []
+        written.notes.append("config has no 'pam' section (measured reference): exported the "
+                             "PRM only")
+        log(written.notes[-1])
     sources = generated_sources(prm_funcs, pam_funcs, cfg.name or "")
     sources["prm_params.h"] = params_header(prm, h)
     for fname, text in sources.items():
         fileio.write_text(cdir / fname, text)
+        _readable(cdir / fname)
         written.append(cdir / fname)
     for f in prm_funcs + (pam_funcs or []):
         path = out / f"{f.name()}.casadi"
@@ -350,9 +386,10 @@ def export_all(cfg, prm: PRMParams, out: Path, log: Callable[[str], None] = lamb
 
     compiler = shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
-        log("no C compiler (gcc/cc) found: libpanto_models.so not built; compile "
-            f"{cdir}/*.c yourself, e.g. cc -O2 -fPIC -shared prm.c pam.c -o libpanto_models.so "
-            "-lm")
+        written.notes.append(
+            "no C compiler (gcc/cc) found: libpanto_models.so not built; compile "
+            f"{cdir}/*.c yourself, e.g. cc -O2 -fPIC -shared *.c -o libpanto_models.so -lm")
+        log(written.notes[-1])
     else:
         so = out / "libpanto_models.so"
         c_files = [cdir / n for n in sources if n.endswith(".c")]
@@ -417,6 +454,8 @@ def main(argv=None) -> int:
           + f" of {cfg.name}: {len(written)} files in {out}")
     for path in written:
         print(f"  {path}")
+    for note in written.notes:
+        print(f"note: {note}")
     return 0
 
 

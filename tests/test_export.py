@@ -1,0 +1,335 @@
+"""Tests of the export: generated C against the Python Functions, prm_step against the
+independent PRM simulation of ``prm_reference``, the .casadi files, the C example and the CLI."""
+
+import ctypes
+import dataclasses
+import json
+import re
+import shutil
+import subprocess
+import sys
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import DSA150, ROOT
+from prm_reference import TABLE2, simulate_step
+
+from panto_casadi import export
+from panto_casadi.export import (
+    STRICT_FLAGS,
+    build_pam_functions,
+    build_prm_functions,
+    build_prm_step,
+    export_all,
+)
+from panto_casadi.prm import PRMParams
+
+PRM = PRMParams(**dataclasses.asdict(TABLE2))
+F_Y0 = 100.0  # static contact force of the step tests [N]
+G = 9.81
+GCC = shutil.which("gcc")
+needs_gcc = pytest.mark.skipif(GCC is None, reason="no gcc to compile the generated code")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, dsa150):
+    out = tmp_path_factory.mktemp("export")
+    lines = []
+    paths = export_all(dsa150, PRM, out, log=lines.append)
+    return out, paths, lines
+
+
+@pytest.fixture(scope="module")
+def functions(dsa150):
+    """The Python CasADi Functions that the C code was generated from."""
+    funcs = build_prm_functions() + build_pam_functions(dsa150.pam)
+    return {f.name(): f for f in funcs}
+
+
+@pytest.fixture(scope="module")
+def lib(exported):
+    out, _, _ = exported
+    so = out / "libpanto_models.so"
+    if not so.exists():
+        pytest.skip("no shared library (no C compiler)")
+    return ctypes.CDLL(str(so))
+
+
+class CFunction:
+    """Call a CasADi-generated C function through its documented convention:
+    int f(const double** arg, double** res, long long* iw, double* w, int mem)."""
+
+    def __init__(self, lib, f: ca.Function):
+        self.f = f
+        self.fn = getattr(lib, f.name())
+        self.fn.restype = ctypes.c_int
+        work = getattr(lib, f.name() + "_work")
+        sz = [ctypes.c_longlong() for _ in range(4)]
+        assert work(*(ctypes.byref(s) for s in sz)) == 0
+        n_arg, n_res, n_iw, n_w = (s.value for s in sz)
+        # The generated code may need less w than CasADi's virtual machine (f.sz_w()).
+        assert (n_arg, n_res) == (f.sz_arg(), f.sz_res()) and n_w <= f.sz_w()
+        self.arg = (ctypes.POINTER(ctypes.c_double) * max(1, n_arg))()
+        self.res = (ctypes.POINTER(ctypes.c_double) * max(1, n_res))()
+        self.iw = (ctypes.c_longlong * max(1, n_iw))()
+        self.w = (ctypes.c_double * max(1, n_w))()
+        self.ins = [np.zeros(f.numel_in(i)) for i in range(f.n_in())]
+        self.outs = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self.ins):
+            self.arg[i] = a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+        for i, r in enumerate(self.outs):
+            self.res[i] = r.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    def __call__(self, *args):
+        for buf, a in zip(self.ins, args, strict=True):
+            buf[:] = np.asarray(a, dtype=float).ravel(order="F")
+        assert self.fn(self.arg, self.res, self.iw, self.w, 0) == 0
+        return [o.reshape(self.f.size_out(i), order="F").copy()
+                for i, o in enumerate(self.outs)]
+
+
+def random_inputs(name, rng, dsa150):
+    """Inputs of each exported Function around its working range, with signs of all kinds."""
+    p = np.array(PRM.as_vector()) * rng.uniform(0.5, 2.0, 7)
+    x_prm = np.concatenate([rng.normal(0, 0.05, 2), rng.normal(0, 0.5, 2)])
+    x_prm[2] *= rng.choice([0.0, 1.0])  # include rest, where sign() and stick matter
+    u_prm = [(PRM.m_a + PRM.m_b) * G + rng.normal(F_Y0, 30), rng.normal(F_Y0, 30)]
+    lo, hi = np.radians(dsa150.pam.range_deg)
+    alpha1 = rng.uniform(lo, hi)
+    return {
+        "prm_ode": [x_prm, u_prm, p],
+        "prm_step": [x_prm, u_prm, p, rng.choice([1e-4, 1e-3, 5e-3])],
+        "prm_linear": [p],
+        "pam_ode": [[alpha1, rng.normal(0, 0.01), rng.normal(0, 0.5), rng.normal(0, 0.1)],
+                    [rng.normal(800, 200), rng.normal(F_Y0, 30)]],
+        "pam_coeffs": [alpha1],
+    }[name]
+
+
+ALL = ["prm_ode", "prm_step", "prm_linear", "pam_ode", "pam_coeffs"]
+
+
+# ------------------------------------------------------------------------------ files and build
+
+
+def test_export_writes_the_contract_files(exported):
+    out, paths, lines = exported
+    names = {p.relative_to(out).as_posix() for p in paths}
+    expected = {"c/prm.c", "c/prm.h", "c/prm_params.h", "c/pam.c", "c/pam.h",
+                *(f"{n}.casadi" for n in ALL)}
+    assert expected <= names
+    assert all(p.exists() for p in paths)
+    assert not list(out.rglob("*.tmp")), "temporary files left behind"
+    header = (out / "c" / "prm.h").read_text()
+    for text in ("x = [y1, y2, y1', y2']", "u = [F_ext, F_y]",
+                 "p = [m_a, K_c, D_c, F_c, m_b, K_d, D_d]", "prm_step(x, u, p, h) -> x_next",
+                 "prm_linear(p)        -> A, B", "_work(casadi_int* sz_arg"):
+        assert text in header
+    params = (out / "c" / "prm_params.h").read_text()
+    values = re.search(r"PRM_P\[7\] = \{(.*?)\};", params, re.S).group(1)
+    parsed = [float(v) for v in re.findall(r"^\s*([-+0-9.eE]+)", values, re.M)]
+    assert parsed == PRM.as_vector()  # repr round-trips exactly
+    assert "static const double PRM_H = 0.001;" in params
+
+
+@needs_gcc
+@pytest.mark.parametrize("source", ["prm.c", "pam.c"])
+def test_generated_c_compiles_with_strict_flags(exported, source, tmp_path):
+    out, _, _ = exported
+    r = subprocess.run([GCC, *STRICT_FLAGS, "-c", str(out / "c" / source), "-o",
+                        str(tmp_path / "x.o")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    # The headers, with prm_params.h, must pass too (included by controller code).
+    probe = tmp_path / "probe.c"
+    probe.write_text('#include "prm.h"\n#include "prm_params.h"\n#include "pam.h"\n'
+                     "int main(void) { return (int) (PRM_P[0] * 0.0 + PRM_H * 0.0); }\n")
+    r = subprocess.run([GCC, *STRICT_FLAGS, f"-I{out / 'c'}", "-c", str(probe), "-o",
+                        str(tmp_path / "probe.o")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_no_compiler_is_a_message_not_a_failure(dsa150, tmp_path, monkeypatch):
+    monkeypatch.setattr(export.shutil, "which", lambda name: None)
+    lines = []
+    paths = export_all(dsa150, PRM, tmp_path, log=lines.append)
+    assert not (tmp_path / "libpanto_models.so").exists()
+    assert any("no C compiler" in n for n in paths.notes)
+    assert any("no C compiler" in m for m in lines)
+    assert (tmp_path / "c" / "prm.c").exists()
+
+
+def test_measured_data_config_exports_the_prm_only(dsa150, tmp_path, monkeypatch):
+    monkeypatch.setattr(export.shutil, "which", lambda name: None)  # C build tested elsewhere
+    cfg = dataclasses.replace(dsa150, pam=None)
+    paths = export_all(cfg, PRM, tmp_path)
+    names = {p.name for p in paths}
+    assert {"prm.c", "prm.h", "prm_params.h", "prm_step.casadi"} <= names
+    assert not names & {"pam.c", "pam.h", "pam_ode.casadi", "pam_coeffs.casadi"}
+    assert any("PRM only" in n for n in paths.notes)
+
+
+# ------------------------------------------------------------------------ C equals Python
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_c_equals_python_functions(lib, functions, dsa150, name):
+    f = functions[name]
+    cf = CFunction(lib, f)
+    rng = np.random.default_rng(list(functions).index(name))
+    for _ in range(50):
+        args = random_inputs(name, rng, dsa150)
+        ref = [np.array(o) for o in f.call([ca.DM(a) for a in args])]
+        for got, want in zip(cf(*args), ref, strict=True):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_casadi_files_load_and_reproduce(exported, functions, dsa150, name):
+    out, _, _ = exported
+    loaded = ca.Function.load(str(out / f"{name}.casadi"))
+    f = functions[name]
+    assert loaded.name_in() == f.name_in() and loaded.name_out() == f.name_out()
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        args = [ca.DM(a) for a in random_inputs(name, rng, dsa150)]
+        for a, b in zip(loaded.call(args), f.call(args), strict=True):
+            np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+# ------------------------------------------------------- prm_step against the reference
+
+
+def test_exact_step_equals_the_interior_point_stepper():
+    # Same discrete equations, two solvers: friction.py's fixed iterations and the closed form.
+    exact, interior = build_prm_step("exact"), build_prm_step("interior")
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x = [rng.normal(0, 0.05), rng.normal(0, 0.05),
+             rng.choice([0.0, 1e-5, 0.3]) * rng.choice([-1, 1]), rng.normal(0, 0.5)]
+        u = [(PRM.m_a + PRM.m_b) * G + rng.normal(F_Y0, 30), rng.normal(F_Y0, 30)]
+        args = (x, u, PRM.as_vector(), 1e-3)
+        np.testing.assert_allclose(np.array(exact(*args)), np.array(interior(*args)),
+                                   rtol=0, atol=1e-12)
+
+
+def c_trajectory(lib, prm: PRMParams, delta_Fy, t_end, h):
+    """States at t = 0, h, ..., t_end from the static state (eq. 15), stepping the C prm_step."""
+    step = CFunction(lib, build_prm_functions()[1])
+    x = np.array([0.0, -prm.K_d * (F_Y0 + prm.m_b * G), 0.0, 0.0])
+    u = [(prm.m_a + prm.m_b) * G + F_Y0, F_Y0 + delta_Fy]
+    n = int(round(t_end / h))
+    X = np.empty((n + 1, 4))
+    X[0] = x
+    for k in range(n):
+        X[k + 1] = step(X[k], u, prm.as_vector(), h)[0].ravel()
+    return X
+
+
+def trajectory_errors(lib, prm, delta_Fy, t_end, h):
+    X = c_trajectory(lib, prm, delta_Fy, t_end, h)
+    _, y1, y2 = simulate_step(dataclasses.replace(TABLE2, **dataclasses.asdict(prm)),
+                              delta_Fy, F_Y0, t_end, h)
+    return X, y1, y2, np.abs(X[:, 0] - y1).max(), np.abs(X[:, 1] - y2).max()
+
+
+def test_step_without_friction_matches_reference_to_second_order(lib):
+    # Frictionless: the midpoint rule's error is a phase error of order (omega h)^2. At 1 ms
+    # over 20 s of the -20 N step, 1e-4 of y1's peak-to-peak (measured 4e-5), quartering with h.
+    prm = PRM.replace(F_c=0.0)
+    _, y1, _, e1, e2 = trajectory_errors(lib, prm, -20.0, 20.0, 1e-3)
+    assert e1 < 1e-4 * np.ptp(y1) and e2 < 1e-4 * np.ptp(y1)
+    _, _, _, e1_half, _ = trajectory_errors(lib, prm, -20.0, 20.0, 5e-4)
+    assert e1_half < e1 / 3.5
+
+
+def test_step_with_friction_matches_reference(lib):
+    # Table 2's friction, 20 s: several reversals and a final stop. Event times are first order
+    # in h, so the bound is looser: 1e-3 of the peak-to-peak (measured 3.4e-4) at 1 ms.
+    X, y1, _, e1, e2 = trajectory_errors(lib, PRM, -20.0, 20.0, 1e-3)
+    assert e1 < 1e-3 * np.ptp(y1) and e2 < 1e-3 * np.ptp(y1)
+    _, _, _, e1_half, _ = trajectory_errors(lib, PRM, -20.0, 20.0, 5e-4)
+    assert e1_half < e1 / 1.5
+
+
+def test_step_stops_and_then_holds_exactly(lib):
+    # Strong friction (5 N): the frame slips, reverses and comes to rest within 5 s. It stops
+    # where the spring force is just inside the friction band, and the still ringing panhead
+    # keeps the force on m_a at the band's edge (the reference's own margin is ~0.01 N), so
+    # a step of the scheme may break away for a few steps by ~1e-9 m. Required: the rest
+    # position agrees with the reference, the frame is at rest in nearly all of the last 3 s,
+    # and every step that starts and ends at rest keeps y1 bit for bit (no creep).
+    prm = PRM.replace(F_c=5.0)
+    X, y1, _, e1, _ = trajectory_errors(lib, prm, -20.0, 8.0, 1e-3)
+    assert e1 < 1e-3 * np.ptp(y1)
+    assert np.all(np.diff(y1[-3000:]) == 0)  # the reference is stuck over the last 3 s
+    tail = X[-3000:]
+    assert np.mean(tail[:, 2] == 0.0) > 0.99
+    assert abs(tail[-1, 0] - y1[-1]) < 1e-4 * np.ptp(y1)
+    held = (X[:-1, 2] == 0.0) & (X[1:, 2] == 0.0)
+    assert held.sum() > 2500
+    assert np.all(X[1:, 0][held] == X[:-1, 0][held])
+    assert np.ptp(tail[:, 1]) > 0  # the panhead still moves on its springs
+
+
+def test_step_below_breakaway_never_moves_the_frame(lib):
+    # A -0.3 N step: the panhead spring's force on m_a peaks below 2 * 0.3 N < F_c = 0.81 N,
+    # so the frame stays stuck (y1 = 0 exactly) while the panhead oscillates. The panhead's
+    # 5.8 Hz phase error over 5 s at 1 ms is ~1 % of its swing; the bound is 2 %.
+    X, y1, y2, e1, e2 = trajectory_errors(lib, PRM, -0.3, 5.0, 1e-3)
+    assert np.all(y1 == 0.0)
+    assert np.all(X[:, 0] == 0.0) and np.all(X[:, 2] == 0.0)
+    assert e2 < 0.02 * np.ptp(y2)
+
+
+# --------------------------------------------------------------------------- example and CLI
+
+
+@needs_gcc
+def test_c_example_builds_and_runs(exported, tmp_path):
+    if shutil.which("make") is None:
+        pytest.skip("no make")
+    out, _, _ = exported
+    example = tmp_path / "example"
+    shutil.copytree(ROOT / "examples" / "c", example)
+    r = subprocess.run(["make", f"GEN={out / 'c'}"], cwd=example, capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = subprocess.run([str(example / "predictor")], capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    rows = [line.split() for line in r.stdout.splitlines()[2:]]
+    assert len(rows) == 10
+    y1 = np.array([float(row[2]) for row in rows])
+    assert np.all(np.isfinite(y1)) and y1.max() > 10  # the frame rises after the -20 N step
+
+
+def run_cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "panto_casadi.export", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_missing_result_is_one_line_and_writes_nothing(tmp_path):
+    missing = tmp_path / "nope" / "result.json"
+    out = tmp_path / "out"
+    r = run_cli(DSA150, "--out", out, "--result", missing)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and str(missing) in lines[0] and "identify" in lines[0]
+    assert not out.exists()
+
+
+def test_cli_help_explains_every_option():
+    r = run_cli("--help")
+    assert r.returncode == 0
+    for opt in ("--out", "--result", "--step", "--quiet", "config"):
+        assert opt in r.stdout
+
+
+def test_cli_exports_from_a_result_json(tmp_path):
+    result = tmp_path / "result.json"
+    prm = {**dataclasses.asdict(PRM), "F_ext_N": 367.0}
+    result.write_text(json.dumps({"status": "ok", "prm": prm}))
+    r = run_cli(DSA150, "--out", tmp_path / "out", "--result", result, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "c" / "prm_params.h").exists()
+    assert (tmp_path / "out" / "prm_step.casadi").exists()
