@@ -173,15 +173,18 @@ def main() -> None:
     x0 = [0.0, y2_static_eq15(PRM.m_b, PRM.K_d, F_Y0), 0.0, 0.0]
     u0 = [F_ext_eq15(PRM.m_a, PRM.m_b, F_Y0), F_Y0 - 20.0]
     py_ns = py_ns_per_call(step, (x0, u0, PRM.as_vector(), 1e-3), args.py_calls, args.reps)
+    dm_args = [ca.DM(a) for a in (x0, u0, PRM.as_vector(), 1e-3)]
+    py_dm = py_ns_per_call(step.call, (dm_args,), args.py_calls, args.reps)
     xs = ca.SX.sym("x", 4)
     ident = ca.Function("identity", [xs], [xs])
     overhead = py_ns_per_call(ident, (x0,), args.py_calls, args.reps)
-    c, py, ov = (statistics.median(v) for v in (c_ns, py_ns, overhead))
+    c, py, dm, ov = (statistics.median(v) for v in (c_ns, py_ns, py_dm, overhead))
     print(f"prm_step (method '{STEP_METHOD}', {step.n_instructions()} SX instructions), "
           f"median of {args.reps} repetitions")
     print(f"  generated C, gcc -O2     {c:10.1f} ns/call  ({args.calls} calls per repetition)")
     print(f"  CasADi from Python       {py:10.1f} ns/call  ({args.py_calls} calls per repetition)")
     print(f"    of which call overhead {ov:10.1f} ns/call  (identity Function, same call path)")
+    print(f"  Function.call on DM args {dm:10.1f} ns/call  (inputs converted once beforehand)")
     print(f"  ratio Python / C         {py / c:10.1f}")
     print(f"  target <= 100 ns per C call: {'met' if c <= 100 else 'NOT met'}")
 

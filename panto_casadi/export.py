@@ -15,9 +15,9 @@ Public C contract (also written into the generated headers, see ``PRM_CONTRACT``
 ``prm_step`` is the midpoint/Moreau scheme of :mod:`panto_casadi.friction` (its module docstring
 is the full description). The PRM is linear with friction on one coordinate, so the step's
 complementarity problem is solved in closed form (``_exact_step``) instead of by that module's
-fixed interior-point iterations: the same discrete equations, ~115 operations instead of
-~1500, ~30 ns instead of ~700 ns per call (``benchmarks/bench_prm_step_c.py --tradeoff``; fewer
-interior-point iterations lose accuracy, 2 iterations still take ~120 ns). The interior-point
+fixed interior-point iterations: the same discrete equations, 114 operations instead of 1548,
+~25 ns instead of ~700 ns per C call (``benchmarks/bench_prm_step_c.py --tradeoff``: 8 or
+fewer iterations lose accuracy, and even 2 iterations take ~120-140 ns). The interior-point
 variant stays available as ``build_prm_step("interior")`` and the tests compare the two.
 
 The builders below return CasADi Functions and plain text; only ``export_all`` and ``main``
@@ -399,12 +399,13 @@ def export_all(cfg, prm: PRMParams, out: Path, log: Callable[[str], None] = lamb
     return written
 
 
-def read_result(path: Path) -> PRMParams:
+def read_result(path: Path, config_path: Path | str = "CONFIG") -> PRMParams:
     """PRM parameters from an ``identify`` result.json; InputError names the file if unusable."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no identification result; run "
-                         f"'python -m panto_casadi.identify CONFIG' first (or pass --result)")
+                         f"'python -m panto_casadi.identify {config_path}' first "
+                         "(or pass --result)")
     try:
         prm = json.loads(path.read_text())["prm"]
         return PRMParams(**{k: float(prm[k]) for k in PARAM_NAMES})
@@ -432,12 +433,15 @@ def main(argv=None) -> int:
     from .cli import Progress, default_out, parser
 
     p = parser("python -m panto_casadi.export", DESCRIPTION)
+    # "%(default).0s" prints nothing; it stops the formatter from appending "(default: None)"
+    # where the real default is derived from the config.
+    derived = " %(default).0s"
     p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
     p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: results/<config name>/)")
+                   help="output folder (default: results/<config name>/)" + derived)
     p.add_argument("--result", type=Path, default=None,
                    help="identify's result.json with the PRM values "
-                        "(default: results/<config name>/result.json)")
+                        "(default: results/<config name>/result.json)" + derived)
     p.add_argument("--step", type=float, default=DEFAULT_H,
                    help="default step PRM_H written to prm_params.h [s]")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -447,7 +451,7 @@ def main(argv=None) -> int:
     log = Progress(args.quiet)
     cfg = config_mod.load(args.config)
     result = args.result or default_out(args.config, cfg.name) / "result.json"
-    prm = read_result(result)  # before anything is written
+    prm = read_result(result, args.config)  # before anything is written
     out = args.out or default_out(args.config, cfg.name)
     written = export_all(cfg, prm, out, log=log, h=args.step)
     print(f"exported the PRM of {result}" + (" and the PAM" if cfg.pam is not None else "")
