@@ -197,6 +197,21 @@ def test_casadi_files_load_and_reproduce(exported, functions, dsa150, name):
             np.testing.assert_array_equal(np.array(a), np.array(b))
 
 
+def test_pam_ode_takes_the_raising_torque_as_input(functions, dsa150_model, dsa150):
+    # With the config's own law T_ext(alpha1) fed in, and at rest in the joints (sign(0) = 0,
+    # no dry friction), the exported ODE is the model's friction-free ODE.
+    from panto_casadi.pam import raising_torque
+
+    rng = np.random.default_rng(5)
+    lo, hi = np.radians(dsa150.pam.range_deg)
+    for _ in range(20):
+        a1, F_y = rng.uniform(lo, hi), rng.normal(F_Y0, 30)
+        x = [a1, rng.normal(0, 0.01), 0.0, 0.0]
+        got = functions["pam_ode"](x, [float(raising_torque(dsa150.pam, a1)), F_y])
+        np.testing.assert_allclose(np.array(got), np.array(dsa150_model.ode(x, F_y)),
+                                   rtol=1e-12, atol=1e-12)
+
+
 # ------------------------------------------------------- prm_step against the reference
 
 
