@@ -75,3 +75,50 @@ def fit(t, y_ref, y_prm, title: str):
     a2.set_xlabel("t [s]")
     a2.grid(alpha=0.3)
     return fig
+
+
+def frf(f_hz, H_pam, H_prm, title: str, modes_pam=(), modes_prm=()):
+    """Receptance at the panhead of both models: magnitude [dB re 1 m/N] and phase [deg].
+
+    ``modes_*`` are natural frequencies [Hz], marked as vertical lines.
+    """
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
+                                 gridspec_kw={"height_ratios": [3, 2]})
+    for H, style, label, modes, color in ((H_pam, "-", "PAM (linearized)", modes_pam, "C0"),
+                                          (H_prm, "--", "PRM (identified)", modes_prm, "C1")):
+        H = np.asarray(H)
+        a1.semilogx(f_hz, 20 * np.log10(np.abs(H)), style, color=color, lw=1.2, label=label)
+        a2.semilogx(f_hz, np.rad2deg(np.unwrap(np.angle(H))), style, color=color, lw=1.2)
+        for fn in modes:
+            a1.axvline(fn, color=color, ls=":", lw=0.8)
+    a1.set_ylabel(r"$|H|$ [dB re 1 m/N]")
+    a1.set_title(title)
+    a1.legend(loc="best")
+    a1.grid(alpha=0.3, which="both")
+    a2.set_ylabel("phase [deg]")
+    a2.set_xlabel("frequency [Hz]")
+    a2.grid(alpha=0.3, which="both")
+    return fig
+
+
+def sweep(height, params: dict, nrmse, title: str, default_height: float | None = None):
+    """Identified PRM parameters and fit error over the working height.
+
+    ``params`` maps each name (m_a, K_c, D_c, F_c) to (values, unit); failed heights are NaN.
+    """
+    names = list(params)
+    fig, axes = plt.subplots(len(names) + 1, 1, figsize=(7, 1.8 * (len(names) + 1)),
+                             sharex=True)
+    h = np.asarray(height, dtype=float)
+    series = [(n, v, u) for n, (v, u) in params.items()]
+    series.append(("nrmse", 100 * np.asarray(nrmse, dtype=float), "%"))
+    for ax, (name, v, unit) in zip(axes, series):
+        ax.plot(h, v, "o-")
+        if default_height is not None:
+            ax.axvline(default_height, color="C3", ls="--", lw=1)
+        ax.set_ylabel(f"{name} [{unit}]", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel(r"working height $Y_5$ [m]")
+    axes[0].set_title(title)
+    fig.align_ylabels(axes)
+    return fig

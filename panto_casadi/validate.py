@@ -1,0 +1,399 @@
+"""Validation of an identified PRM beyond the time fit: frequency response and confidence intervals.
+
+Frequency response. Both models are linearized friction-free about their rest state with the
+contact force held at its static value (the step test's assumption): the PAM by CasADi Jacobians
+of its ``ode`` at the operating point of eq. (13), the PRM by ``prm_linear``. The receptance at the
+panhead is the displacement of the panhead unit per unit downward force on it,
+``H(jw) = d y6 / d(-F_y)`` for the PAM (y6 = y5 + y, the M6 centre) and ``d y2 / d(-F_y)`` for the
+PRM [m/N]. At rest the PAM's velocity-squared terms vanish, and in the coordinates
+(y1, y2) = (s dalpha1, y6) its linearization is itself a two-mass chain (frame mass
+J_alpha / s^2 - M6, stiffness -dQ_alpha/dalpha1 / s^2, damper D_alpha / s^2; panhead M6, K7, D7),
+so an ideal PRM would match it exactly; the difference measures what the time fit got wrong.
+
+Confidence intervals. Gauss–Newton linearization of the residual r(theta) = y_fit(t_k) - y_ref(t_k)
+about the estimate, theta = (m_a, K_c, D_c, F_c): covariance s^2 (J^T J)^-1 with the residual
+variance s^2 = SSR / (N - 4) as the noise estimate, 95 % intervals from Student's t. See
+:func:`uncertainty` for what they mean when the misfit is model error rather than noise.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import casadi as ca
+import numpy as np
+
+from .errors import InputError
+from .identify import STAGE2_NAMES, Reference, simulate_prm
+from .pam import PAM, POSITION_OUTPUTS
+from .prm import PRMParams, prm_linear
+from .steady import OperatingPoint
+
+POSITION_Y6 = POSITION_OUTPUTS.index("y6")
+
+#: Default frequency band of the receptance comparison [Hz].
+BAND_HZ = (0.1, 20.0)
+
+
+# --------------------------------------------------------------------------------------------
+# Linear models and their receptance
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """x' = A x + b u, output c x: u the downward force on the panhead [N], output its
+    displacement [m]."""
+
+    A: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+    def receptance(self, f_hz) -> np.ndarray:
+        """Complex H(j 2 pi f) = c (j w I - A)^-1 b [m/N] at the frequencies f [Hz]."""
+        f = np.atleast_1d(np.asarray(f_hz, dtype=float))
+        n = self.A.shape[0]
+        out = np.empty(f.size, dtype=complex)
+        for i, fi in enumerate(f):
+            out[i] = self.c @ np.linalg.solve(2j * np.pi * fi * np.eye(n) - self.A, self.b)
+        return out
+
+    def modes(self) -> list[dict]:
+        """Oscillatory modes from the eigenvalues, by rising natural frequency.
+
+        Each is {f_n_Hz: |lambda| / 2 pi, zeta: -Re(lambda) / |lambda|, f_d_Hz: Im / 2 pi}. For the
+        light damping here (zeta < 0.05) the receptance peaks within 0.1 % of f_n.
+        """
+        lam = np.linalg.eigvals(self.A)
+        lam = lam[lam.imag > 0]  # one of each conjugate pair; overdamped modes do not resonate
+        lam = lam[np.argsort(np.abs(lam))]
+        return [{"f_n_Hz": float(abs(v) / (2 * np.pi)), "zeta": float(-v.real / abs(v)),
+                 "f_d_Hz": float(v.imag / (2 * np.pi))} for v in lam]
+
+
+def pam_linear(model: PAM, op: OperatingPoint) -> LinearModel:
+    """The friction-free PAM linearized at ``op`` with F_y held at op.contact_force.
+
+    State (dalpha1, dy, dalpha1', dy') [rad, m, rad/s, m/s]; output y6 = y5(alpha1) + y.
+    """
+    x = ca.SX.sym("x", 4)
+    F = ca.SX.sym("F")
+    xdot = model.ode(x, F)
+    y6 = model.positions(x[0], x[1])[POSITION_Y6]
+    jac = ca.Function("pam_lin", [x, F], [ca.jacobian(xdot, x), ca.jacobian(xdot, F),
+                                          ca.jacobian(y6, x)])
+    A, B, C = (np.asarray(v, dtype=float) for v in jac([op.alpha1, op.y, 0, 0], op.contact_force))
+    return LinearModel(A=A, b=-B.ravel(), c=C.ravel())
+
+
+def prm_linear_model(prm: PRMParams) -> LinearModel:
+    """The friction-free PRM of eq. (12); output y2, input -F_y."""
+    A, B = (np.asarray(v, dtype=float) for v in prm_linear()(prm.as_vector()))
+    return LinearModel(A=A, b=-B[:, 1], c=np.array([0.0, 1.0, 0.0, 0.0]))
+
+
+@dataclass(frozen=True)
+class FrequencyResponse:
+    """Receptances of the PAM and the PRM on one frequency grid."""
+
+    f_hz: np.ndarray
+    """Frequencies [Hz], log-spaced over the band plus both models' natural frequencies."""
+    pam: np.ndarray
+    """PAM receptance d y6 / d(-F_y) [m/N, complex]."""
+    prm: np.ndarray
+    """PRM receptance d y2 / d(-F_y) [m/N, complex]."""
+    pam_modes: list[dict]
+    prm_modes: list[dict]
+
+    @staticmethod
+    def db(H) -> np.ndarray:
+        """Magnitude in dB re 1 m/N."""
+        return 20 * np.log10(np.abs(H))
+
+    @staticmethod
+    def phase_deg(H) -> np.ndarray:
+        """Phase [deg], unwrapped from the low-frequency end."""
+        return np.rad2deg(np.unwrap(np.angle(H)))
+
+    @property
+    def error_db(self) -> np.ndarray:
+        """PRM magnitude minus PAM magnitude [dB]."""
+        return self.db(self.prm) - self.db(self.pam)
+
+    def summary(self) -> dict:
+        """The ``frf`` entry of result.json."""
+        err = self.error_db
+        i = int(np.argmax(np.abs(err)))
+
+        def first_two(modes):
+            return [m["f_n_Hz"] for m in modes[:2]]
+
+        return {
+            "band_Hz": [float(self.f_hz[0]), float(self.f_hz[-1])],
+            "output": "panhead displacement per unit downward contact force [m/N]: "
+                      "PAM y6 = y5 + y, PRM y2",
+            "pam_resonances_Hz": first_two(self.pam_modes),
+            "prm_resonances_Hz": first_two(self.prm_modes),
+            "pam_damping_ratios": [m["zeta"] for m in self.pam_modes[:2]],
+            "prm_damping_ratios": [m["zeta"] for m in self.prm_modes[:2]],
+            "magnitude_error_at_pam_resonances_dB": [
+                float(np.interp(m["f_n_Hz"], self.f_hz, err)) for m in self.pam_modes[:2]],
+            "max_magnitude_error_dB": float(abs(err[i])),
+            "max_magnitude_error_at_Hz": float(self.f_hz[i]),
+            "static_receptance_m_per_N": {"pam": float(abs(self.pam[0])),
+                                          "prm": float(abs(self.prm[0]))},
+        }
+
+
+def frequency_grid(band=BAND_HZ, n: int = 2000, extra=()) -> np.ndarray:
+    """Log-spaced frequencies [Hz] over ``band``, with ``extra`` frequencies inside it added.
+
+    The panhead mode's damping ratio is about 0.001, so its peak is 0.01 Hz wide at 6 Hz,
+    narrower than the grid spacing: adding the natural frequencies puts the peaks on the grid,
+    otherwise the largest magnitude error would depend on where the grid happens to fall.
+    """
+    lo, hi = band
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise InputError(f"frf band: must be 0 < low < high, got {band}")
+    f = np.geomspace(lo, hi, n)
+    extra = [v for v in extra if lo < v < hi]
+    return np.unique(np.concatenate([f, extra]))
+
+
+def frequency_response(model: PAM, op: OperatingPoint, prm: PRMParams, band=BAND_HZ,
+                       n: int = 2000) -> FrequencyResponse:
+    """PAM and PRM receptances at the panhead over ``band`` [Hz] (see the module docstring)."""
+    return compare(pam_linear(model, op), prm_linear_model(prm), band, n)
+
+
+def compare(lin_pam: LinearModel, lin_prm: LinearModel, band=BAND_HZ,
+            n: int = 2000) -> FrequencyResponse:
+    """Receptances of two linear models on a common grid, refined at the largest errors.
+
+    Besides the resonance peaks (put on the grid by :func:`frequency_grid`) the magnitude error
+    peaks at the antiresonance of the panhead receptance (the frame mass on the panhead spring,
+    about 5 Hz), as sharp as the resonances; the grid is refined around the largest local
+    maxima of the error until the maximum is found to better than 1e-6 in relative frequency.
+    """
+    m_pam, m_prm = lin_pam.modes(), lin_prm.modes()
+    f = frequency_grid(band, n, [m["f_n_Hz"] for m in m_pam + m_prm])
+    H1, H2 = lin_pam.receptance(f), lin_prm.receptance(f)
+    for _ in range(6):
+        e = np.abs(FrequencyResponse.db(H2) - FrequencyResponse.db(H1))
+        peaks = np.flatnonzero((e[1:-1] >= e[:-2]) & (e[1:-1] >= e[2:])) + 1
+        peaks = peaks[np.argsort(e[peaks])[::-1][:4]]
+        new = [np.linspace(f[i - 1], f[i + 1], 41)[1:-1] for i in peaks]
+        if not new or all(f[i + 1] - f[i - 1] < 1e-6 * f[i] for i in peaks):
+            break
+        f_new = np.setdiff1d(np.concatenate(new), f)
+        f = np.concatenate([f, f_new])
+        H1 = np.concatenate([H1, lin_pam.receptance(f_new)])
+        H2 = np.concatenate([H2, lin_prm.receptance(f_new)])
+        order = np.argsort(f)
+        f, H1, H2 = f[order], H1[order], H2[order]
+    return FrequencyResponse(f_hz=f, pam=H1, prm=H2, pam_modes=m_pam, prm_modes=m_prm)
+
+
+# --------------------------------------------------------------------------------------------
+# Confidence intervals
+
+
+def t_quantile(p: float, dof: int) -> float:
+    """Student's t quantile, by the Cornish–Fisher expansion about the normal quantile.
+
+    Four terms (Abramowitz & Stegun 26.7.5): relative error below 1e-4 for dof >= 10, which is
+    far more than the residual counts here (hundreds to tens of thousands of samples) need.
+    """
+    z = NormalDist().inv_cdf(p)
+    n = float(dof)
+    return (z + (z**3 + z) / (4 * n) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * n**2)
+            + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * n**3))
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """Standard errors, 95 % intervals and correlations of (m_a, K_c, D_c, F_c)."""
+
+    names: tuple[str, ...]
+    estimate: np.ndarray
+    """Estimated parameters [kg, m/N, N s/m, N]."""
+    std: np.ndarray
+    """Standard errors, same units."""
+    ci95: np.ndarray
+    """(4, 2): 95 % intervals [low, high], same units."""
+    correlation: np.ndarray
+    """(4, 4) correlation matrix [-]."""
+    sigma_m: float
+    """Residual standard deviation s = sqrt(SSR / (N - 4)) [m]."""
+    n: int
+    """Number of residuals N [-]."""
+    t95: float
+    """Student's t quantile 0.975 at N - 4 degrees of freedom [-]."""
+    lag1_autocorrelation: float
+    """Lag-1 autocorrelation of the residuals [-]: near 0 for white noise, near 1 when the
+    misfit is a smooth model error."""
+    rel_step: float
+    """Relative finite-difference step of the Jacobian [-]."""
+    identified: np.ndarray | None = None
+    """The identification's estimate when the centre was refined from it (:func:`intervals`),
+    same units; None when the centre is the given estimate itself."""
+
+    @property
+    def ar1_inflation(self) -> float:
+        """sqrt((1 + rho) / (1 - rho)) [-]: how much wider the intervals would be for residuals
+        that are an AR(1) process with the observed lag-1 correlation rho, not white noise."""
+        rho = min(max(self.lag1_autocorrelation, 0.0), 1.0 - 1e-12)
+        return math.sqrt((1 + rho) / (1 - rho))
+
+    def to_json(self) -> dict:
+        """The ``uncertainty`` entry of result.json."""
+        out = {n: {"estimate": float(self.estimate[i]), "std": float(self.std[i]),
+                   "ci95": [float(self.ci95[i, 0]), float(self.ci95[i, 1])]}
+               for i, n in enumerate(self.names)}
+        out["correlation"] = {"order": list(self.names),
+                              "matrix": [[float(v) for v in row] for row in self.correlation]}
+        out["residual_std_m"] = self.sigma_m
+        out["samples"] = self.n
+        out["t95"] = self.t95
+        out["residual_lag1_autocorrelation"] = self.lag1_autocorrelation
+        out["ar1_inflation"] = self.ar1_inflation
+        if self.identified is not None:
+            out["centre"] = ("Gauss-Newton refined least-squares estimate of the exact-friction "
+                             "simulation, started from the identified values")
+            out["identified_minus_centre_in_std"] = {
+                n: float((self.identified[i] - self.estimate[i]) / self.std[i])
+                for i, n in enumerate(self.names)}
+        out["jacobian"] = f"central differences of simulate_prm, relative step {self.rel_step:g}"
+        out["note"] = ("intervals assume white residuals; with autocorrelated residuals "
+                       "(model error, lag-1 autocorrelation near 1) they understate the "
+                       "uncertainty, roughly by ar1_inflation")
+        return out
+
+
+def residual_jacobian(prm: PRMParams, ref: Reference, dt: float, rel_step: float = 1e-3,
+                      names=STAGE2_NAMES) -> np.ndarray:
+    """d y_fit(t_k) / d theta_i [m per unit], (N, 4), by central differences of simulate_prm.
+
+    Why central differences with a relative step of about 1e-3 rather than exact derivatives:
+    the friction makes y_fit(theta) continuous but only piecewise smooth: each change of the
+    number of stuck time steps puts a kink in it. A derivative at one point (AD, or a tiny
+    step) is that of whichever piece the estimate lies on, and jumps from piece to piece; a
+    step of the size of the parameter uncertainty itself (0.1 % and up) averages over the kinks
+    it crosses, which is the slope the least-squares problem sees on that scale. The smooth
+    part's truncation error at this step is of order step^2 ~ 1e-6 relative, negligible.
+    """
+    t = np.asarray(ref.t, dtype=float)
+    base = prm.as_vector()
+    cols = []
+    for name in names:
+        v = getattr(prm, name)
+        h = rel_step * v
+        up = simulate_prm(prm.replace(**{name: v + h}), ref, t, dt)
+        down = simulate_prm(prm.replace(**{name: v - h}), ref, t, dt)
+        cols.append((up - down) / (2 * h))
+    assert prm.as_vector() == base
+    return np.column_stack(cols)
+
+
+def refine(prm: PRMParams, ref: Reference, dt: float = 1e-3, steps: int = 3,
+           rel_step: float = 1e-3) -> PRMParams:
+    """Gauss–Newton steps on the residual of :func:`uncertainty`, starting from ``prm``.
+
+    The identification's NLP holds the friction force constant per shooting interval (20 ms
+    by default), which moves its optimum away from the least-squares optimum of the exact
+    per-step friction simulation by a few 0.1 % in m_a: small against the parameters, but many
+    times the white-noise standard error of a long, clean record. A step is kept only if it
+    lowers the sum of squares (halved up to 4 times otherwise): the objective is piecewise
+    smooth (see :func:`residual_jacobian`), so a full step can land on a worse piece.
+    """
+    t = np.asarray(ref.t, dtype=float)
+    y_ref = np.asarray(ref.y, dtype=float)
+    dt = min(dt, float(t[1] - t[0]))
+    names = STAGE2_NAMES
+
+    def ssr(p):
+        r = simulate_prm(p, ref, t, dt) - y_ref
+        return float(r @ r), r
+
+    best, (f_best, r) = prm, ssr(prm)
+    for _ in range(steps):
+        est = np.array([getattr(best, n) for n in names])
+        Js = residual_jacobian(best, ref, dt, rel_step, names) * est
+        d = -np.linalg.lstsq(Js, r, rcond=None)[0]
+        for _ in range(5):
+            trial = best.replace(**{n: float(v * (1 + dv)) for n, v, dv in zip(names, est, d)})
+            if all(getattr(trial, n) > 0 for n in names):
+                f, r_trial = ssr(trial)
+                if f < f_best:
+                    best, f_best, r = trial, f, r_trial
+                    break
+            d = d / 2
+        else:
+            break
+    return best
+
+
+def uncertainty(prm: PRMParams, ref: Reference, dt: float = 1e-3,
+                rel_step: float = 1e-3) -> Uncertainty:
+    """Standard errors and 95 % intervals of (m_a, K_c, D_c, F_c) estimated from ``ref``.
+
+    The residual is r_k = y_fit(t_k) - y_ref(t_k) on all N reference samples, y_fit from
+    ``simulate_prm`` with step ``dt`` [s] (as the identification reports its fit). With
+    J = dr/dtheta (:func:`residual_jacobian`), cov = s^2 (J^T J)^-1, s^2 = SSR / (N - 4),
+    std = sqrt(diag cov) and ci95 = estimate +- t_{0.975, N-4} std.
+
+    What they mean. The formula is exact for a model that can reproduce the data up to white
+    noise, and then the intervals cover the truth in 95 % of repeated experiments. The misfit
+    of a PRM fitted to the PAM (or to a test stand) is mostly model error instead: a smooth,
+    deterministic waveform whose samples at 1 ms are nearly perfectly correlated
+    (``lag1_autocorrelation`` close to 1). Then N overstates the number of independent
+    residuals many times over and the intervals are too narrow, by roughly
+    sqrt((1 + rho) / (1 - rho)) for AR(1)-like residuals with lag-1 correlation rho; and they
+    say nothing about the bias that the model error causes. Read them as how tightly the data
+    pin the parameters down (and, through ``correlation``, which parameters trade off against
+    each other), not as a bound on the error against the true pantograph.
+    """
+    t = np.asarray(ref.t, dtype=float)
+    y_ref = np.asarray(ref.y, dtype=float)
+    names = STAGE2_NAMES
+    n, k = t.size, len(names)
+    if n <= k + 1:
+        raise InputError(f"uncertainty: need more than {k + 1} samples, got {n}")
+    dt = min(dt, float(t[1] - t[0]))
+    r = simulate_prm(prm, ref, t, dt) - y_ref
+    J = residual_jacobian(prm, ref, dt, rel_step, names)
+    est = np.array([getattr(prm, nm) for nm in names])
+    # Relative parameters keep J^T J well conditioned (K_c ~ 1e-2 next to m_a ~ 1e1).
+    Js = J * est
+    dof = n - k
+    s2 = float(r @ r) / dof
+    cov_s = s2 * np.linalg.inv(Js.T @ Js)
+    cov = cov_s * np.outer(est, est)
+    std = np.sqrt(np.diag(cov))
+    corr = cov / np.outer(std, std)
+    t95 = t_quantile(0.975, dof)
+    ci = np.column_stack([est - t95 * std, est + t95 * std])
+    rc = r - r.mean()
+    rho = float(rc[1:] @ rc[:-1] / (rc @ rc)) if rc @ rc > 0 else 0.0
+    return Uncertainty(names=names, estimate=est, std=std, ci95=ci, correlation=corr,
+                       sigma_m=math.sqrt(s2), n=n, t95=t95, lag1_autocorrelation=rho,
+                       rel_step=rel_step)
+
+
+def intervals(prm: PRMParams, ref: Reference, dt: float = 1e-3, refine_steps: int = 3,
+              rel_step: float = 1e-3) -> Uncertainty:
+    """Intervals about the least-squares optimum near the identified ``prm``.
+
+    The Gauss–Newton covariance holds at a stationary point of the residual it linearizes;
+    the identification's estimate is not quite one (see :func:`refine`), and on clean data it
+    can lie several standard errors from it. So the centre is refined first and the identified
+    values are kept in ``identified``. On synthetic data with white noise this gives intervals
+    that cover the truth at the nominal rate (tests/test_validate.py); centred on the
+    unrefined estimate they do not.
+    """
+    centre = refine(prm, ref, dt, refine_steps, rel_step) if refine_steps > 0 else prm
+    u = uncertainty(centre, ref, dt, rel_step)
+    ident = np.array([getattr(prm, n) for n in u.names])
+    return dataclasses.replace(u, identified=ident)
