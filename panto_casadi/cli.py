@@ -12,13 +12,10 @@ from pathlib import Path
 from .errors import InputError, SolverError
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    pass
-
-
 def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    # Defaults are stated in each option's help text: several derive from the config.
     return argparse.ArgumentParser(prog=prog, description=description,
-                                   formatter_class=HelpFormatter)
+                                   formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
 def default_out(cfg_path: Path, name: str | None = None) -> Path:

@@ -13,6 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
 
 def _atomic_bytes(path: Path, data: bytes) -> None:
     path = Path(path)
@@ -21,6 +24,7 @@ def _atomic_bytes(path: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would make reports private
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
