@@ -11,7 +11,8 @@ import sys
 from pathlib import Path
 
 from . import config as config_mod
-from . import fileio, measurement, plots, step
+from . import fileio, measurement, plots, steady, step, validate
+from . import pam as pam_mod
 from .cli import Progress, default_out, parser, run
 from .errors import InputError
 from .identify import IdentifyOptions, IdentifyResult, Reference, identify
@@ -32,6 +33,11 @@ waveform is fitted instead. Writes to DIR:
   result.json     status, stage1, prm, fit, solver (SI units, compliances in m/N)
   waveforms.csv   t,y_ref,y1_prm (s, m, m)
   fit.png         reference and PRM waveform with the residual (the paper's Fig. 10)
+  frf.png         receptance at the panhead of the linearized PAM and the PRM, 0.1-20 Hz
+                  (magnitude and phase; result.json "frf": resonances, largest dB error)
+  result.json also has "uncertainty": std, 95 % interval and correlation of m_a, K_c, D_c,
+                  F_c from the Gauss-Newton Jacobian with the residual variance as noise
+                  (narrower than the true uncertainty when the misfit is model error)
   pam.json, torques.png, coefficients.png, pam_step.csv, step.png   (PAM reference only)
 Exit status: 0 ok, 2 bad input, 3 solver failure (result.json then has status "failed")."""
 
@@ -81,7 +87,8 @@ def references(cfg: config_mod.Config, log):
     return refs[0], refs[1], {"pam": write_pam}
 
 
-def result_json(cfg, res: IdentifyResult) -> dict:
+def result_json(cfg, res: IdentifyResult, frf: dict | None = None,
+                unc: dict | None = None) -> dict:
     out = {"status": res.status, "config": str(cfg.source) if cfg.source else None,
            "reference": "measurement" if cfg.measurement is not None else "pam"}
     if res.message:
@@ -92,6 +99,10 @@ def result_json(cfg, res: IdentifyResult) -> dict:
         out["prm"] = {**dataclasses.asdict(res.prm), "F_ext_N": res.F_ext_N}
         out["paper_table2"] = PAPER_TABLE2
     out["fit"] = res.fit
+    if unc is not None:
+        out["uncertainty"] = unc
+    if frf is not None:
+        out["frf"] = frf
     out["solver"] = {"iterations": res.solver.get("iterations"),
                      "wall_s": res.solver.get("wall_s"),
                      "build_s": res.solver.get("build_s"),
@@ -99,18 +110,33 @@ def result_json(cfg, res: IdentifyResult) -> dict:
     return out
 
 
-def print_table(res: IdentifyResult) -> None:
+def print_table(res: IdentifyResult, unc=None) -> None:
+    """The identified values beside Table 2; with ``unc`` (validate.Uncertainty) also each
+    parameter's standard error and 95 % interval."""
     p = res.prm
-    print(f"{'':6}{'identified':>14}{'paper Table 2':>16}{'deviation':>11}  unit")
-    for k in ("m_a", "K_c", "D_c", "F_c"):
+    iv = f"{'std':>11}{'95 % interval (*)':>26}" if unc is not None else ""
+    print(f"{'':6}{'identified':>14}{iv}{'paper Table 2':>16}{'deviation':>11}  unit")
+    for i, k in enumerate(("m_a", "K_c", "D_c", "F_c")):
         v, ref = getattr(p, k), PAPER_TABLE2[k]
-        print(f"{k:6}{v:14.5g}{ref:16.5g}{100 * (v / ref - 1):+10.1f}%  {UNITS[k]}")
+        iv = ""
+        if unc is not None:
+            lo, hi = unc.ci95[i]
+            iv = f"{unc.std[i]:11.3g}{f'[{lo:.6g}, {hi:.6g}]':>26}"
+        print(f"{k:6}{v:14.5g}{iv}{ref:16.5g}{100 * (v / ref - 1):+10.1f}%  {UNITS[k]}")
+    pad = " " * 37 if unc is not None else ""
     for k in ("m_b", "K_d", "D_d"):
-        print(f"{k:6}{getattr(p, k):14.5g}{'(fixed)':>16}{'':11}  {UNITS[k]}")
-    print(f"{'F_ext':6}{res.F_ext_N:14.5g}{'(eq. 15)':>16}{'':11}  N")
+        print(f"{k:6}{getattr(p, k):14.5g}{pad}{'(fixed)':>16}{'':11}  {UNITS[k]}")
+    print(f"{'F_ext':6}{res.F_ext_N:14.5g}{pad}{'(eq. 15)':>16}{'':11}  N")
     print(f"fit: rms {1e3 * res.fit['rms_m']:.3f} mm, nrmse {100 * res.fit['nrmse']:.2f} % of "
           f"peak-to-peak; solver {res.solver['iterations']} IPOPT iterations, "
           f"{res.solver['wall_s']:.2f} s")
+    if unc is not None:
+        centre = ", ".join(f"{k} {v:.6g}" for k, v in zip(unc.names, unc.estimate))
+        print(f"(*) Gauss-Newton, white-noise residual s = {1e3 * unc.sigma_m:.3f} mm, "
+              f"N = {unc.n}; centred on the refined least-squares estimate ({centre}).\n"
+              f"    Residual lag-1 autocorrelation {unc.lag1_autocorrelation:.4f}: if that is "
+              f"model error, not noise, the intervals are about {unc.ar1_inflation:.3g}x too "
+              f"narrow (AR(1)).")
 
 
 def _progress_line(log):
@@ -149,6 +175,18 @@ def main(argv=None) -> int:
         return 3
     for write in writers.values():
         write(out)
+    log("confidence intervals (Gauss-Newton, finite-difference Jacobian)")
+    unc = validate.intervals(res.prm, damped, dt=_options(cfg).sim_dt)
+    frf = None
+    if cfg.pam is not None:
+        model = pam_mod.build(cfg.pam)
+        fr = validate.frequency_response(model, steady.solve(model), res.prm)
+        frf = fr.summary()
+        fig = plots.frf(fr.f_hz, fr.pam, fr.prm,
+                        f"{cfg.name}: receptance at the panhead, linearized PAM and PRM "
+                        f"(max error {frf['max_magnitude_error_dB']:.1f} dB)",
+                        frf["pam_resonances_Hz"], frf["prm_resonances_Hz"])
+        fileio.save_figure(fig, out / "frf.png")
     fileio.write_csv(out / "waveforms.csv", ["t", "y_ref", "y1_prm"], [res.t, res.y_ref,
                                                                      res.y_fit])
     source = "PAM" if cfg.measurement is None else "measurement"
@@ -162,11 +200,16 @@ def main(argv=None) -> int:
 
         log("exporting C code and .casadi files")
         exported = export_all(cfg, res.prm, out, log=log)
-    fileio.write_json(out / "result.json", result_json(cfg, res))
+    fileio.write_json(out / "result.json", result_json(cfg, res, frf, unc.to_json()))
     print(f"PRM of {cfg.name} identified from the {source} step response "
           f"(delta_Fy = {damped.delta_Fy:g} N)")
-    print_table(res)
-    print(f"wrote {out}/result.json, waveforms.csv, fit.png"
+    print_table(res, unc)
+    if frf is not None:
+        fp, fr_ = frf["pam_resonances_Hz"], frf["prm_resonances_Hz"]
+        print(f"frf: resonances PAM {fp[0]:.3f}, {fp[1]:.3f} Hz; PRM {fr_[0]:.3f}, "
+              f"{fr_[1]:.3f} Hz; largest magnitude error {frf['max_magnitude_error_dB']:.2f} dB "
+              f"at {frf['max_magnitude_error_at_Hz']:.3f} Hz (0.1-20 Hz)")
+    print(f"wrote {out}/result.json, waveforms.csv, fit.png" + (", frf.png" if frf else "")
           + (", pam.json, torques.png, coefficients.png, pam_step.csv, step.png" if writers
              else "") + (f", {len(exported)} exported files" if exported else ""))
     return 0
