@@ -111,6 +111,10 @@ class IdentifyOptions:
     bound_factor: float = 1e3
     """Parameters are kept within [start / f, start * f], which also keeps them positive [-]."""
     sim_dt: float = 1e-3
+    polish_steps: int = 3
+    """Gauss-Newton steps on eq. (14) with the exact per-step friction simulation after stage
+    2 (0: none). The NLP holds the friction force constant per shooting interval, which biases
+    D_c by up to a few per cent on friction-dominated records; the polish removes that."""
     """Time step of the forward simulation of the fitted PRM (``simulate_prm``) [s]."""
 
     def validate(self) -> None:
@@ -129,6 +133,8 @@ class IdentifyOptions:
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise InputError(f"{name}: must be > 0, got {v}")
+        if not (isinstance(self.polish_steps, int) and self.polish_steps >= 0):
+            raise InputError(f"polish_steps: must be an integer >= 0, got {self.polish_steps}")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise InputError(f"max_iter: must be an integer >= 1, got {self.max_iter}")
         if not self.bound_factor > 1:
@@ -235,6 +241,89 @@ def simulate_prm(params: PRMParams, ref: Reference, t, dt: float = 1e-3) -> np.n
     X = _sim_fn(n, h)(ca.DM.zeros(4), Phi, Gam, ref.delta_Fy, params.F_c)
     y1 = np.concatenate([[0.0], np.asarray(X[0, :]).ravel()])
     return np.interp(t, np.linspace(0.0, t_end, n + 1), y1)
+
+
+@lru_cache(maxsize=4)
+def _y1_batch_fn(n_steps: int, h: float, k: int) -> ca.Function:
+    """(P [7 x k], delta_Fy) -> [y1 of set 0, ..., y1 of set k-1] (1 x k n_steps):
+    simulate_prm for k parameter sets at once, on two threads (the sets are independent)."""
+    p = ca.SX.sym("p", 7)
+    dF = ca.SX.sym("dF")
+    Phi, Gam = _transition(p, h, 1)
+    X = _sim_fn(n_steps, h)(ca.SX.zeros(4), Phi, Gam, dF, p[3])
+    one = ca.Function("y1", [p, dF], [X[0, :]])
+    return one.map(k, "thread", 2)
+
+
+def _y1_sets(sets: list[PRMParams], ref: Reference, t: np.ndarray, dt: float) -> np.ndarray:
+    """simulate_prm for several parameter sets, rows in the order of ``sets``."""
+    t_end = float(t.max())
+    n = max(1, math.ceil(t_end / dt - 1e-9))
+    h = t_end / n
+    P = np.column_stack([q.as_vector() for q in sets])
+    # map concatenates the k outputs (1 x n each) side by side
+    Y = np.asarray(_y1_batch_fn(n, h, len(sets))(P, ref.delta_Fy)).reshape(len(sets), n)
+    grid = np.linspace(0.0, t_end, n + 1)
+    return np.vstack([np.interp(t, grid, np.concatenate([[0.0], row])) for row in Y])
+
+
+def residual_jacobian(prm: PRMParams, ref: Reference, dt: float, rel_step: float = 1e-3,
+                      names=STAGE2_NAMES) -> tuple[np.ndarray, np.ndarray]:
+    """(y_fit, d y_fit(t_k) / d theta_i) [m, m per unit], the Jacobian (N, 4) by central
+    differences of the exact-friction simulation.
+
+    Why central differences with a relative step of about 1e-3 rather than exact derivatives:
+    the friction makes y_fit(theta) continuous but only piecewise smooth: each change of the
+    number of stuck time steps puts a kink in it. A derivative at one point (AD, or a tiny
+    step) is that of whichever piece the estimate lies on, and jumps from piece to piece; a
+    step of the size of the parameter uncertainty itself (0.1 % and up) averages over the kinks
+    it crosses, which is the slope the least-squares problem sees on that scale. The smooth
+    part's truncation error at this step is of order step^2 ~ 1e-6 relative, negligible.
+    """
+    t = np.asarray(ref.t, dtype=float)
+    sets = [prm]
+    for name in names:
+        v = getattr(prm, name)
+        sets += [prm.replace(**{name: v + rel_step * v}), prm.replace(**{name: v - rel_step * v})]
+    Y = _y1_sets(sets, ref, t, dt)
+    steps = np.array([2 * rel_step * getattr(prm, n) for n in names])
+    return Y[0], (Y[1::2] - Y[2::2]).T / steps
+
+
+def polish(prm: PRMParams, ref: Reference, dt: float = 1e-3, steps: int = 3,
+           rel_step: float = 1e-3) -> tuple[PRMParams, int]:
+    """Gauss-Newton steps on eq. (14) with the exact per-step friction simulation.
+
+    Returns the polished parameters and the number of accepted steps. A step is kept only if it
+    lowers the sum of squares (halved up to 4 times otherwise): the objective is piecewise
+    smooth (see :func:`residual_jacobian`), so a full step can land on a worse piece.
+    """
+    t = np.asarray(ref.t, dtype=float)
+    y_ref = np.asarray(ref.y, dtype=float)
+    dt = min(dt, float(t[1] - t[0]))
+    names = STAGE2_NAMES
+    best, taken = prm, 0
+    y, J = residual_jacobian(best, ref, dt, rel_step, names)
+    r = y - y_ref
+    f_best = float(r @ r)
+    for it in range(steps):
+        est = np.array([getattr(best, n) for n in names])
+        d = -np.linalg.lstsq(J * est, r, rcond=None)[0]  # relative steps: well scaled
+        trials = [best.replace(**{n: float(v * (1 + dv / 2**j)) for n, v, dv in
+                                  zip(names, est, d)}) for j in range(5)]
+        trials = [q for q in trials if all(getattr(q, n) > 0 for n in names)]
+        if not trials:
+            break
+        ys = _y1_sets(trials, ref, t, dt)
+        ssr = np.sum((ys - y_ref) ** 2, axis=1)
+        j = int(np.argmax(ssr < f_best)) if np.any(ssr < f_best) else None
+        if j is None:
+            break
+        best, f_best, taken = trials[j], float(ssr[j]), taken + 1
+        if it + 1 < steps:
+            y, J = residual_jacobian(best, ref, dt, rel_step, names)
+            r = y - y_ref
+    return best, taken
 
 
 # --------------------------------------------------------------------------------------------
@@ -688,11 +777,17 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
         x0 = np.asarray(sol["x"]).ravel()
         lam_x0 = np.asarray(sol["lam_x"]).ravel()
         lam_g0 = np.asarray(sol["lam_g"]).ravel()
-    wall = time.perf_counter() - t_start
-
     m_a, K_c, D_c, F_c = (x0[:4] * start2).tolist()
     prm = PRMParams(m_a=m_a, K_c=K_c, D_c=D_c, F_c=F_c, **fx)
     t = np.asarray(damped.t, dtype=float)
+    dt = min(options.sim_dt, t[1] - t[0])
+    if options.polish_steps:
+        prm, taken = polish(prm, damped, dt, options.polish_steps)
+        y = simulate_prm(prm, damped, t, dt=dt) - np.asarray(damped.y)
+        report(3, None, {"iter_count": taken, "return_status": "Gauss-Newton"}, float(y @ y))
+        m_a = prm.m_a
+    wall = time.perf_counter() - t_start
+
     y_fit = simulate_prm(prm, damped, t, dt=min(options.sim_dt, t[1] - t[0]))
     res = y_fit - np.asarray(damped.y)
     rms = float(np.sqrt(np.mean(res**2)))

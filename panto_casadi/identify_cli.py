@@ -131,9 +131,8 @@ def print_table(res: IdentifyResult, unc=None) -> None:
           f"peak-to-peak; solver {res.solver['iterations']} IPOPT iterations, "
           f"{res.solver['wall_s']:.2f} s")
     if unc is not None:
-        centre = ", ".join(f"{k} {v:.6g}" for k, v in zip(unc.names, unc.estimate))
         print(f"(*) Gauss-Newton, white-noise residual s = {1e3 * unc.sigma_m:.3f} mm, "
-              f"N = {unc.n}; centred on the refined least-squares estimate ({centre}).\n"
+              f"N = {unc.n}.\n"
               f"    Residual lag-1 autocorrelation {unc.lag1_autocorrelation:.4f}: if that is "
               f"model error, not noise, the intervals are about {unc.ar1_inflation:.3g}x too "
               f"narrow (AR(1)).")
@@ -142,7 +141,8 @@ def print_table(res: IdentifyResult, unc=None) -> None:
 def _progress_line(log):
     def cb(d: dict) -> None:
         sigma = "" if d["sigma"] is None else f", sigma {d['sigma']:.0e}"
-        name = "stage 1 (m_a, K_c; undamped)" if d["stage"] == 1 else "stage 2 (all four)"
+        name = {1: "stage 1 (m_a, K_c; undamped)", 2: "stage 2 (all four)",
+                3: "polish (Gauss-Newton, exact friction)"}[d["stage"]]
         log(f"{name}{sigma}: {d['iterations']} iterations, objective {d['objective']:.4g}, "
             f"{d['status']}, t = {d['wall_s']:.2f} s")
     return cb
@@ -176,7 +176,7 @@ def main(argv=None) -> int:
     for write in writers.values():
         write(out)
     log("confidence intervals (Gauss-Newton, finite-difference Jacobian)")
-    unc = validate.intervals(res.prm, damped, dt=_options(cfg).sim_dt)
+    unc = validate.uncertainty(res.prm, damped, dt=_options(cfg).sim_dt)
     frf = None
     if cfg.pam is not None:
         model = pam_mod.build(cfg.pam)

@@ -18,7 +18,6 @@ variance s^2 = SSR / (N - 4) as the noise estimate, 95 % intervals from Student'
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from statistics import NormalDist
@@ -27,7 +26,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import InputError
-from .identify import STAGE2_NAMES, Reference, simulate_prm
+from .identify import STAGE2_NAMES, Reference, residual_jacobian
 from .pam import PAM, POSITION_OUTPUTS
 from .prm import PRMParams, prm_linear
 from .steady import OperatingPoint
@@ -236,9 +235,6 @@ class Uncertainty:
     misfit is a smooth model error."""
     rel_step: float
     """Relative finite-difference step of the Jacobian [-]."""
-    identified: np.ndarray | None = None
-    """The identification's estimate when the centre was refined from it (:func:`intervals`),
-    same units; None when the centre is the given estimate itself."""
 
     @property
     def ar1_inflation(self) -> float:
@@ -259,80 +255,11 @@ class Uncertainty:
         out["t95"] = self.t95
         out["residual_lag1_autocorrelation"] = self.lag1_autocorrelation
         out["ar1_inflation"] = self.ar1_inflation
-        if self.identified is not None:
-            out["centre"] = ("Gauss-Newton refined least-squares estimate of the exact-friction "
-                             "simulation, started from the identified values")
-            out["identified_minus_centre_in_std"] = {
-                n: float((self.identified[i] - self.estimate[i]) / self.std[i])
-                for i, n in enumerate(self.names)}
         out["jacobian"] = f"central differences of simulate_prm, relative step {self.rel_step:g}"
         out["note"] = ("intervals assume white residuals; with autocorrelated residuals "
                        "(model error, lag-1 autocorrelation near 1) they understate the "
                        "uncertainty, roughly by ar1_inflation")
         return out
-
-
-def residual_jacobian(prm: PRMParams, ref: Reference, dt: float, rel_step: float = 1e-3,
-                      names=STAGE2_NAMES) -> np.ndarray:
-    """d y_fit(t_k) / d theta_i [m per unit], (N, 4), by central differences of simulate_prm.
-
-    Why central differences with a relative step of about 1e-3 rather than exact derivatives:
-    the friction makes y_fit(theta) continuous but only piecewise smooth: each change of the
-    number of stuck time steps puts a kink in it. A derivative at one point (AD, or a tiny
-    step) is that of whichever piece the estimate lies on, and jumps from piece to piece; a
-    step of the size of the parameter uncertainty itself (0.1 % and up) averages over the kinks
-    it crosses, which is the slope the least-squares problem sees on that scale. The smooth
-    part's truncation error at this step is of order step^2 ~ 1e-6 relative, negligible.
-    """
-    t = np.asarray(ref.t, dtype=float)
-    base = prm.as_vector()
-    cols = []
-    for name in names:
-        v = getattr(prm, name)
-        h = rel_step * v
-        up = simulate_prm(prm.replace(**{name: v + h}), ref, t, dt)
-        down = simulate_prm(prm.replace(**{name: v - h}), ref, t, dt)
-        cols.append((up - down) / (2 * h))
-    assert prm.as_vector() == base
-    return np.column_stack(cols)
-
-
-def refine(prm: PRMParams, ref: Reference, dt: float = 1e-3, steps: int = 3,
-           rel_step: float = 1e-3) -> PRMParams:
-    """Gauss–Newton steps on the residual of :func:`uncertainty`, starting from ``prm``.
-
-    The identification's NLP holds the friction force constant per shooting interval (20 ms
-    by default), which moves its optimum away from the least-squares optimum of the exact
-    per-step friction simulation by a few 0.1 % in m_a: small against the parameters, but many
-    times the white-noise standard error of a long, clean record. A step is kept only if it
-    lowers the sum of squares (halved up to 4 times otherwise): the objective is piecewise
-    smooth (see :func:`residual_jacobian`), so a full step can land on a worse piece.
-    """
-    t = np.asarray(ref.t, dtype=float)
-    y_ref = np.asarray(ref.y, dtype=float)
-    dt = min(dt, float(t[1] - t[0]))
-    names = STAGE2_NAMES
-
-    def ssr(p):
-        r = simulate_prm(p, ref, t, dt) - y_ref
-        return float(r @ r), r
-
-    best, (f_best, r) = prm, ssr(prm)
-    for _ in range(steps):
-        est = np.array([getattr(best, n) for n in names])
-        Js = residual_jacobian(best, ref, dt, rel_step, names) * est
-        d = -np.linalg.lstsq(Js, r, rcond=None)[0]
-        for _ in range(5):
-            trial = best.replace(**{n: float(v * (1 + dv)) for n, v, dv in zip(names, est, d)})
-            if all(getattr(trial, n) > 0 for n in names):
-                f, r_trial = ssr(trial)
-                if f < f_best:
-                    best, f_best, r = trial, f, r_trial
-                    break
-            d = d / 2
-        else:
-            break
-    return best
 
 
 def uncertainty(prm: PRMParams, ref: Reference, dt: float = 1e-3,
@@ -362,8 +289,8 @@ def uncertainty(prm: PRMParams, ref: Reference, dt: float = 1e-3,
     if n <= k + 1:
         raise InputError(f"uncertainty: need more than {k + 1} samples, got {n}")
     dt = min(dt, float(t[1] - t[0]))
-    r = simulate_prm(prm, ref, t, dt) - y_ref
-    J = residual_jacobian(prm, ref, dt, rel_step, names)
+    y_fit, J = residual_jacobian(prm, ref, dt, rel_step, names)
+    r = y_fit - y_ref
     est = np.array([getattr(prm, nm) for nm in names])
     # Relative parameters keep J^T J well conditioned (K_c ~ 1e-2 next to m_a ~ 1e1).
     Js = J * est
@@ -380,20 +307,3 @@ def uncertainty(prm: PRMParams, ref: Reference, dt: float = 1e-3,
     return Uncertainty(names=names, estimate=est, std=std, ci95=ci, correlation=corr,
                        sigma_m=math.sqrt(s2), n=n, t95=t95, lag1_autocorrelation=rho,
                        rel_step=rel_step)
-
-
-def intervals(prm: PRMParams, ref: Reference, dt: float = 1e-3, refine_steps: int = 3,
-              rel_step: float = 1e-3) -> Uncertainty:
-    """Intervals about the least-squares optimum near the identified ``prm``.
-
-    The Gauss–Newton covariance holds at a stationary point of the residual it linearizes;
-    the identification's estimate is not quite one (see :func:`refine`), and on clean data it
-    can lie several standard errors from it. So the centre is refined first and the identified
-    values are kept in ``identified``. On synthetic data with white noise this gives intervals
-    that cover the truth at the nominal rate (tests/test_validate.py); centred on the
-    unrefined estimate they do not.
-    """
-    centre = refine(prm, ref, dt, refine_steps, rel_step) if refine_steps > 0 else prm
-    u = uncertainty(centre, ref, dt, rel_step)
-    ident = np.array([getattr(prm, n) for n in u.names])
-    return dataclasses.replace(u, identified=ident)

@@ -161,7 +161,8 @@ def test_table2_two_stages_recover_within_1_percent(table2_refs):
     assert res.stage1["source"] == "undamped fit"
     assert res.stage1["m_a"] == pytest.approx(TABLE2.m_a, rel=1e-3)
     assert res.stage1["K_c"] == pytest.approx(TABLE2.K_c, rel=1e-3)
-    assert [s["stage"] for s in steps] == [1] + [2] * len(IdentifyOptions().sigmas)
+    # stage 1, the homotopy of stage 2, then the Gauss-Newton polish
+    assert [s["stage"] for s in steps] == [1] + [2] * len(IdentifyOptions().sigmas) + [3]
     assert res.fit["nrmse"] < 2e-3
     assert res.F_ext_N == pytest.approx((res.prm.m_a + TABLE2.m_b) * G + 100.0)
     assert res.y_fit.shape == damped.y.shape

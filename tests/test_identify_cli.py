@@ -83,16 +83,16 @@ def _measured_csv():
 
 
 def test_measured_waveform_is_fitted(tmp_path):
-    # This friction-dominated record stops after 11 s; at the default 20 ms shooting interval
-    # its D_c comes out 3 % low (stick-slip instants resolved to one interval), at 10 ms 0.6 %.
-    cfg = _measurement_config(tmp_path, _measured_csv(), identify={"shooting_interval_s": 0.01})
+    # A friction-dominated record that stops after 11 s: the NLP alone (friction constant per
+    # 20 ms interval) leaves D_c 3 % low; the exact-friction polish must remove that.
+    cfg = _measurement_config(tmp_path, _measured_csv())
     out = tmp_path / "out"
     p = _identify(cfg, "--out", out)
     assert p.returncode == 0, p.stderr
     r = json.loads((out / "result.json").read_text())
     assert r["status"] == "ok" and r["reference"] == "measurement"
     for k in ("m_a", "K_c", "D_c", "F_c"):
-        assert r["prm"][k] == pytest.approx(getattr(MEASURED, k), rel=0.01), k
+        assert r["prm"][k] == pytest.approx(getattr(MEASURED, k), rel=0.002), k
     assert r["stage1"]["source"] == "waveform"
     assert not (out / "pam.json").exists()
 

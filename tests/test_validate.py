@@ -124,7 +124,7 @@ def coverage_runs():
         ref = Reference(t, y + rng.normal(0.0, NOISE_M, y.size), -20.0, 100.0)
         res = identify(ref, fixed)
         assert res.status == "ok", res.message
-        runs.append(validate.intervals(res.prm, ref))
+        runs.append(validate.uncertainty(res.prm, ref))
     return runs
 
 
@@ -165,7 +165,6 @@ def test_interval_report_fields(coverage_runs):
     np.testing.assert_allclose(C, C.T)
     assert np.all(np.abs(C) <= 1 + 1e-12)
     assert j["correlation"]["order"] == list(NAMES)
-    assert set(j["identified_minus_centre_in_std"]) == set(NAMES)
 
 
 def test_model_error_residuals_are_flagged():
