@@ -247,10 +247,11 @@ def simulate_prm(params: PRMParams, ref: Reference, t, dt: float = 1e-3) -> np.n
 def _y1_batch_fn(n_steps: int, h: float, k: int) -> ca.Function:
     """(P [7 x k], delta_Fy) -> [y1 of set 0, ..., y1 of set k-1] (1 x k n_steps):
     simulate_prm for k parameter sets at once, on two threads (the sets are independent)."""
-    p = ca.SX.sym("p", 7)
-    dF = ca.SX.sym("dF")
-    Phi, Gam = _transition(p, h, 1)
-    X = _sim_fn(n_steps, h)(ca.SX.zeros(4), Phi, Gam, dF, p[3])
+    p = ca.MX.sym("p", 7)
+    dF = ca.MX.sym("dF")
+    # MX keeps the n_steps recursion a single mapaccum call instead of inlining it
+    Phi, Gam = _transition_fn(h, 1)(p)
+    X = _sim_fn(n_steps, h)(ca.MX.zeros(4), Phi, Gam, dF, p[3])
     one = ca.Function("y1", [p, dF], [X[0, :]])
     return one.map(k, "thread", 2)
 
@@ -309,20 +310,20 @@ def polish(prm: PRMParams, ref: Reference, dt: float = 1e-3, steps: int = 3,
     for it in range(steps):
         est = np.array([getattr(best, n) for n in names])
         d = -np.linalg.lstsq(J * est, r, rcond=None)[0]  # relative steps: well scaled
-        trials = [best.replace(**{n: float(v * (1 + dv / 2**j)) for n, v, dv in
-                                  zip(names, est, d)}) for j in range(5)]
-        trials = [q for q in trials if all(getattr(q, n) > 0 for n in names)]
-        if not trials:
+        if np.max(np.abs(d)) < 1e-7:  # at the optimum to well below any uncertainty
             break
-        ys = _y1_sets(trials, ref, t, dt)
-        ssr = np.sum((ys - y_ref) ** 2, axis=1)
-        j = int(np.argmax(ssr < f_best)) if np.any(ssr < f_best) else None
-        if j is None:
+        for _ in range(5):  # full step first, halved while it does not lower the SSR
+            trial = best.replace(**{n: float(v * (1 + dv)) for n, v, dv in zip(names, est, d)})
+            if all(getattr(trial, n) > 0 for n in names):
+                r_trial = _y1_sets([trial], ref, t, dt)[0] - y_ref
+                if float(r_trial @ r_trial) < f_best:
+                    break
+            d = d / 2
+        else:
             break
-        best, f_best, taken = trials[j], float(ssr[j]), taken + 1
+        best, r, f_best, taken = trial, r_trial, float(r_trial @ r_trial), taken + 1
         if it + 1 < steps:
-            y, J = residual_jacobian(best, ref, dt, rel_step, names)
-            r = y - y_ref
+            _, J = residual_jacobian(best, ref, dt, rel_step, names)
     return best, taken
 
 
