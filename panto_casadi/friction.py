@@ -68,7 +68,10 @@ exactly degenerate event (v1 ~ 0 with |phi| ~ 1) may show a larger value.
 
 from __future__ import annotations
 
+import functools
 import math
+import os
+import tempfile
 
 import casadi as ca
 
@@ -205,6 +208,17 @@ def build_step(
     )
 
 
+@functools.lru_cache(maxsize=1)
+def _jit_dir() -> str:
+    """The folder for the JIT's temporary sources and libraries: without it CasADi writes them
+    into the current working directory (and leaves them there if the process is killed). CasADi
+    gives them unique names and removes them when the Function is destroyed, so one folder per
+    user serves every run."""
+    path = os.path.join(tempfile.gettempdir(), f"panto_casadi_jit-{os.getuid()}")
+    os.makedirs(path, mode=0o700, exist_ok=True)
+    return path + os.sep
+
+
 def build_simulator(
     step: ca.Function,
     n_steps: int,
@@ -231,7 +245,8 @@ def build_simulator(
             step.call(ins),
             step.name_in(),
             step.name_out(),
-            {"jit": True, "compiler": "shell", "jit_options": {"flags": list(compiler_flags)}},
+            {"jit": True, "compiler": "shell", "jit_name": "panto_jit",
+             "jit_options": {"flags": list(compiler_flags), "directory": _jit_dir()}},
         )
     acc = step.mapaccum(f"{name}_acc", n_steps, 3)
     q0, v0, phi0 = (ca.MX.sym(s, step.size1_in(i)) for i, s in enumerate(("q0", "v0", "phi0")))
