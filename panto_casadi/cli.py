@@ -12,10 +12,17 @@ from pathlib import Path
 from .errors import InputError, SolverError
 
 
-def parser(prog: str, description: str) -> argparse.ArgumentParser:
+def parser(prog: str, description: str,
+           quiet_help: str = "no progress lines on stderr") -> argparse.ArgumentParser:
+    """A command's parser with the arguments every command shares: CONFIG, --out, --quiet."""
     # Defaults are stated in each option's help text: several derive from the config.
-    return argparse.ArgumentParser(prog=prog, description=description,
-                                   formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog=prog, description=description,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/<config name>/)")
+    p.add_argument("--quiet", action="store_true", help=quiet_help)
+    return p
 
 
 def default_out(cfg_path: Path, name: str | None = None) -> Path:

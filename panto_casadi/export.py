@@ -433,18 +433,11 @@ def main(argv=None) -> int:
     from .cli import Progress, default_out, parser
 
     p = parser("python -m panto_casadi.export", DESCRIPTION)
-    # "%(default).0s" prints nothing; it stops the formatter from appending "(default: None)"
-    # where the real default is derived from the config.
-    derived = " %(default).0s"
-    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: results/<config name>/)" + derived)
     p.add_argument("--result", type=Path, default=None,
                    help="identify's result.json with the PRM values "
-                        "(default: results/<config name>/result.json)" + derived)
+                        "(default: results/<config name>/result.json)")
     p.add_argument("--step", type=float, default=DEFAULT_H,
-                   help="default step PRM_H written to prm_params.h [s]")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+                   help=f"default step PRM_H written to prm_params.h [s] (default: {DEFAULT_H:g})")
     args = p.parse_args(argv)
     if not args.step > 0:
         raise InputError(f"--step: must be > 0 s, got {args.step}")

@@ -150,13 +150,9 @@ def _progress_line(log):
 
 def main(argv=None) -> int:
     p = parser("python -m panto_casadi.identify", DESCRIPTION)
-    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: results/<config name>/)")
     p.add_argument("--export", action="store_true",
                    help="also export the identified PRM and the PAM as C code and .casadi "
                         "files into DIR (see python -m panto_casadi.export --help)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     args = p.parse_args(argv)
     log = Progress(args.quiet)
     cfg = config_mod.load(args.config)

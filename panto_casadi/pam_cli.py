@@ -108,14 +108,10 @@ def print_summary(cfg, op) -> None:
 
 def main(argv=None) -> int:
     p = parser("python -m panto_casadi.pam", DESCRIPTION)
-    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: results/<config name>/)")
     p.add_argument("--step", action="store_true",
                    help="also simulate the contact-force step of the config's 'step' section")
     p.add_argument("--undamped", action="store_true",
                    help="with --step: simulate the undamped variant (no viscous or dry friction)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     args = p.parse_args(argv)
     if args.undamped and not args.step:
         p.error("--undamped needs --step")

@@ -300,16 +300,12 @@ def print_table(rows: list[dict]) -> None:
 
 
 def main(argv=None) -> int:
-    p = parser("python -m panto_casadi.sweep", DESCRIPTION)
-    p.add_argument("config", type=Path, help="pantograph config (YAML), e.g. configs/dsa150.yaml")
+    p = parser("python -m panto_casadi.sweep", DESCRIPTION, quiet_help="no progress bar on stderr")
     p.add_argument("--heights", required=True,
                    help="comma-separated working heights of the M5 centre [m], e.g. 1.0,1.18,1.4")
-    p.add_argument("--out", type=Path, default=None,
-                   help="output folder (default: results/<config name>/)")
     p.add_argument("--workers", type=int, default=None,
                    help="parallel processes, one height each (default: all cores, "
                         f"here {os.cpu_count()}); 1 runs in this process")
-    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     args = p.parse_args(argv)
     heights = parse_heights(args.heights)
     if args.workers is not None and args.workers < 1:
