@@ -31,6 +31,11 @@ undamped reference. Without one (measured data), stage 1 reads them off the damp
 spring is in series and carries the same force, so it does not add to y1), and m_a* from the
 frame-mode period via the two-mass frequency relation. Stage 2 starts from (m_a*, K_c*) and
 fits all four parameters to the damped reference.
+
+Polish. Holding the friction force over a 20 ms interval resolves stick-slip instants to one
+interval, which biases D_c by up to a few per cent on friction-dominated records. A few
+Gauss-Newton steps on eq. (14) itself, with the exact per-step friction simulation at the
+reference's sampling (``prm_sim.polish``), remove that; the NLP's answer is their start.
 """
 
 from __future__ import annotations
@@ -39,52 +44,18 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
 from .errors import InputError
-from .prm import F_ext_eq15, PRMParams, prm_linear
+from .prm import FIXED_NAMES, STAGE2_NAMES, F_ext_eq15, PRMParams
+from .prm_sim import polish, residual_jacobian, simulate_prm, transition
+from .reference import Reference, smooth, waveform_estimates
 
-STAGE1_NAMES = ("m_a", "K_c")
-STAGE2_NAMES = ("m_a", "K_c", "D_c", "F_c")
-FIXED_NAMES = ("m_b", "K_d", "D_d")
+__all__ = ["IdentifyOptions", "IdentifyResult", "Reference", "identify", "polish",
+           "residual_jacobian", "simulate_prm", "waveform_estimates"]
 _IPOPT_OK = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-
-
-@dataclass(frozen=True)
-class Reference:
-    """A step-response waveform to fit."""
-
-    t: np.ndarray
-    """Sample times, uniform, starting at 0 [s]."""
-    y: np.ndarray
-    """Frame-top displacement from its static position, positive upwards [m]."""
-    delta_Fy: float
-    """Contact-force step applied at t = 0 [N] (the paper uses -20 N)."""
-    F_y0: float
-    """Static contact force before the step [N]."""
-
-    def validate(self, name: str = "reference") -> None:
-        t = np.asarray(self.t, dtype=float)
-        y = np.asarray(self.y, dtype=float)
-        if t.ndim != 1 or y.shape != t.shape:
-            raise InputError(f"{name}: t and y must be 1-D of equal length, got {t.shape}, "
-                             f"{y.shape}")
-        if t.size < 20:
-            raise InputError(f"{name}: need at least 20 samples, got {t.size}")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(y))):
-            raise InputError(f"{name}: t and y must be finite")
-        dt = np.diff(t)
-        if abs(t[0]) > 1e-9 * t[-1] or np.any(dt <= 0) or np.ptp(dt) > 1e-6 * dt.mean():
-            raise InputError(f"{name}: t must be uniform and start at 0")
-        if not (math.isfinite(self.delta_Fy) and self.delta_Fy != 0.0):
-            raise InputError(f"{name}.delta_Fy: must be finite and nonzero, got {self.delta_Fy}")
-        if not math.isfinite(self.F_y0):
-            raise InputError(f"{name}.F_y0: must be finite, got {self.F_y0}")
-        if np.ptp(y) <= 0.0:
-            raise InputError(f"{name}: y is constant")
 
 
 @dataclass(frozen=True)
@@ -171,272 +142,6 @@ class IdentifyResult:
 
 
 # --------------------------------------------------------------------------------------------
-# Discretization shared by the NLP and the forward simulation
-
-
-def _transition(p: ca.SX, h: float, substeps: int) -> tuple[ca.SX, ca.SX]:
-    """Phi (4x4), Gamma (4x2) with xi[k+1] = Phi xi[k] + Gamma w for constant w over h.
-
-    Gauss-Legendre (2 stages) on the augmented system [xi; w]' = [[A, B], [0, 0]] [xi; w] is
-    R(Z) = (I - Z/2 + Z^2/12)^-1 (I + Z/2 + Z^2/12); with Z block upper triangular, only the
-    4x4 block needs a solve.
-    """
-    A, B = prm_linear()(p)
-    hs = h / substeps
-    I4 = ca.SX.eye(4)
-    A2 = A @ A
-    N11 = I4 + hs / 2 * A + hs**2 / 12 * A2
-    D11 = I4 - hs / 2 * A + hs**2 / 12 * A2
-    rhs = ca.horzcat(N11, hs * B)  # N12 - D12 = h B: the Z^2 / 12 terms cancel
-    R = ca.solve(D11, rhs)
-    Phi, Gam = R[:, :4], R[:, 4:]
-    Phi_n, Gam_n = Phi, Gam
-    for _ in range(substeps - 1):
-        Phi_n, Gam_n = Phi @ Phi_n, Phi @ Gam_n + Gam
-    return Phi_n, Gam_n
-
-
-@lru_cache(maxsize=8)
-def _transition_fn(h: float, substeps: int) -> ca.Function:
-    p = ca.SX.sym("p", 7)
-    Phi, Gam = _transition(p, h, substeps)
-    return ca.Function("prm_transition", [p], [Phi, Gam], ["p"], ["Phi", "Gamma"])
-
-
-@lru_cache(maxsize=4)
-def _sim_fn(n_steps: int, h: float) -> ca.Function:
-    """n_steps of the discrete PRM with the exact per-step friction (the sigma = 0 limit).
-
-    The interval-mean velocity is affine in the friction force f: v(f) = a + c f with c > 0,
-    so the complementarity problem of one step is solved by f = clip(-a / c, -F_c, F_c).
-    """
-    x = ca.SX.sym("x", 4)
-    Phi = ca.SX.sym("Phi", 4, 4)
-    Gam = ca.SX.sym("Gam", 4, 2)
-    dF = ca.SX.sym("dF")
-    F_c = ca.SX.sym("F_c")
-    x_free = Phi @ x + Gam[:, 1] * dF
-    a = (x_free[0] - x[0]) / h
-    c = Gam[0, 0] / h
-    f = ca.fmin(ca.fmax(-a / c, -F_c), F_c)
-    x_next = x_free + Gam[:, 0] * f
-    step = ca.Function("prm_step", [x, Phi, Gam, dF, F_c], [x_next])
-    return step.mapaccum("prm_sim", n_steps)
-
-
-def simulate_prm(params: PRMParams, ref: Reference, t, dt: float = 1e-3) -> np.ndarray:
-    """y1(t) [m] of the PRM after the step ref.delta_Fy at t = 0 from its static state.
-
-    Uses the NLP's discretization (Gauss-Legendre for the smooth part, friction constant per
-    step) with step <= dt [s] and each step's friction solved exactly; the result is
-    interpolated linearly at t [s] (t >= 0).
-    """
-    t = np.asarray(t, dtype=float)
-    t_end = float(t.max()) if t.size else 0.0
-    if t_end <= 0.0:
-        return np.zeros_like(t)
-    n = max(1, math.ceil(t_end / dt - 1e-9))
-    h = t_end / n
-    Phi, Gam = _transition_fn(h, 1)(params.as_vector())
-    X = _sim_fn(n, h)(ca.DM.zeros(4), Phi, Gam, ref.delta_Fy, params.F_c)
-    y1 = np.concatenate([[0.0], np.asarray(X[0, :]).ravel()])
-    return np.interp(t, np.linspace(0.0, t_end, n + 1), y1)
-
-
-@lru_cache(maxsize=4)
-def _y1_batch_fn(n_steps: int, h: float, k: int) -> ca.Function:
-    """(P [7 x k], delta_Fy) -> [y1 of set 0, ..., y1 of set k-1] (1 x k n_steps):
-    simulate_prm for k parameter sets at once, on two threads (the sets are independent)."""
-    p = ca.MX.sym("p", 7)
-    dF = ca.MX.sym("dF")
-    # MX keeps the n_steps recursion a single mapaccum call instead of inlining it
-    Phi, Gam = _transition_fn(h, 1)(p)
-    X = _sim_fn(n_steps, h)(ca.MX.zeros(4), Phi, Gam, dF, p[3])
-    one = ca.Function("y1", [p, dF], [X[0, :]])
-    return one.map(k, "thread", 2)
-
-
-def _y1_sets(sets: list[PRMParams], ref: Reference, t: np.ndarray, dt: float) -> np.ndarray:
-    """simulate_prm for several parameter sets, rows in the order of ``sets``."""
-    t_end = float(t.max())
-    n = max(1, math.ceil(t_end / dt - 1e-9))
-    h = t_end / n
-    P = np.column_stack([q.as_vector() for q in sets])
-    # map concatenates the k outputs (1 x n each) side by side
-    Y = np.asarray(_y1_batch_fn(n, h, len(sets))(P, ref.delta_Fy)).reshape(len(sets), n)
-    grid = np.linspace(0.0, t_end, n + 1)
-    return np.vstack([np.interp(t, grid, np.concatenate([[0.0], row])) for row in Y])
-
-
-def residual_jacobian(prm: PRMParams, ref: Reference, dt: float, rel_step: float = 1e-3,
-                      names=STAGE2_NAMES) -> tuple[np.ndarray, np.ndarray]:
-    """(y_fit, d y_fit(t_k) / d theta_i) [m, m per unit], the Jacobian (N, 4) by central
-    differences of the exact-friction simulation.
-
-    Why central differences with a relative step of about 1e-3 rather than exact derivatives:
-    the friction makes y_fit(theta) continuous but only piecewise smooth: each change of the
-    number of stuck time steps puts a kink in it. A derivative at one point (AD, or a tiny
-    step) is that of whichever piece the estimate lies on, and jumps from piece to piece; a
-    step of the size of the parameter uncertainty itself (0.1 % and up) averages over the kinks
-    it crosses, which is the slope the least-squares problem sees on that scale. The smooth
-    part's truncation error at this step is of order step^2 ~ 1e-6 relative, negligible.
-    """
-    t = np.asarray(ref.t, dtype=float)
-    sets = [prm]
-    for name in names:
-        v = getattr(prm, name)
-        sets += [prm.replace(**{name: v + rel_step * v}), prm.replace(**{name: v - rel_step * v})]
-    Y = _y1_sets(sets, ref, t, dt)
-    steps = np.array([2 * rel_step * getattr(prm, n) for n in names])
-    return Y[0], (Y[1::2] - Y[2::2]).T / steps
-
-
-def polish(prm: PRMParams, ref: Reference, dt: float = 1e-3, steps: int = 3,
-           rel_step: float = 1e-3) -> tuple[PRMParams, int]:
-    """Gauss-Newton steps on eq. (14) with the exact per-step friction simulation.
-
-    Returns the polished parameters and the number of accepted steps. A step is kept only if it
-    lowers the sum of squares (halved up to 4 times otherwise): the objective is piecewise
-    smooth (see :func:`residual_jacobian`), so a full step can land on a worse piece.
-    """
-    t = np.asarray(ref.t, dtype=float)
-    y_ref = np.asarray(ref.y, dtype=float)
-    dt = min(dt, float(t[1] - t[0]))
-    names = STAGE2_NAMES
-    best, taken = prm, 0
-    y, J = residual_jacobian(best, ref, dt, rel_step, names)
-    r = y - y_ref
-    f_best = float(r @ r)
-    for it in range(steps):
-        est = np.array([getattr(best, n) for n in names])
-        d = -np.linalg.lstsq(J * est, r, rcond=None)[0]  # relative steps: well scaled
-        if np.max(np.abs(d)) < 1e-7:  # at the optimum to well below any uncertainty
-            break
-        for _ in range(5):  # full step first, halved while it does not lower the SSR
-            trial = best.replace(**{n: float(v * (1 + dv)) for n, v, dv in zip(names, est, d)})
-            if all(getattr(trial, n) > 0 for n in names):
-                r_trial = _y1_sets([trial], ref, t, dt)[0] - y_ref
-                if float(r_trial @ r_trial) < f_best:
-                    break
-            d = d / 2
-        else:
-            break
-        best, r, f_best, taken = trial, r_trial, float(r_trial @ r_trial), taken + 1
-        if it + 1 < steps:
-            _, J = residual_jacobian(best, ref, dt, rel_step, names)
-    return best, taken
-
-
-# --------------------------------------------------------------------------------------------
-# Data-based estimates (stage 1 without an undamped reference, and default initial guesses)
-
-
-def _smooth(y: np.ndarray, n: int) -> np.ndarray:
-    """Centred moving average over n samples, shrinking at the ends."""
-    if n <= 1:
-        return y.copy()
-    kernel = np.ones(n)
-    num = np.convolve(y, kernel, mode="same")
-    den = np.convolve(np.ones_like(y), kernel, mode="same")
-    return num / den
-
-
-def _crossings(e: np.ndarray, t: np.ndarray, band: float) -> np.ndarray:
-    """Times where e changes sign, with a hysteresis band against noise."""
-    times, state = [], 0
-    last_sign_change = None
-    for i in range(1, e.size):
-        if e[i - 1] * e[i] <= 0 and e[i - 1] != e[i]:
-            last_sign_change = t[i - 1] + (t[i] - t[i - 1]) * e[i - 1] / (e[i - 1] - e[i])
-        s = 1 if e[i] > band else (-1 if e[i] < -band else 0)
-        if s and s != state:
-            if state and last_sign_change is not None:
-                times.append(last_sign_change)
-            state = s
-    return np.asarray(times)
-
-
-def waveform_estimates(ref: Reference, m_b: float, K_d: float) -> dict[str, float]:
-    """Estimates of m_a, K_c, D_c, F_c read off a step-response waveform.
-
-    - The signal is smoothed over one period of m_b on K_d (suppresses the panhead ripple and
-      noise). Extrema between crossings of y - y_eq give half-cycle amplitudes A_n.
-    - y_eq is the mean of midpoints of successive extrema, which cancels the alternating shift
-      +-F_c K_c of the oscillation centre caused by dry friction. K_c = -y_eq / delta_Fy.
-    - The half period is the slope of the crossing times against their index (robust to the
-      alternating friction offsets). With omega the frame mode's circular frequency, the
-      two-mass characteristic equation m_a m_b w^4 - (m_a k_d + m_b (k_c + k_d)) w^2 + k_c k_d
-      = 0 (k = 1/K) is linear in m_a and gives m_a = (m_b (k_c + k_d) w^2 - k_c k_d) /
-      (m_b w^4 - k_d w^2).
-    - A_{n+1} = r A_n - 2 F_c K_c (viscous ratio r and Coulomb decrement per half cycle),
-      fitted by least squares, gives D_c = 2 zeta omega (m_a + m_b) with zeta = -ln(r) / pi,
-      and F_c. Both are floored at small positive values.
-    """
-    t = np.asarray(ref.t, dtype=float)
-    y = np.asarray(ref.y, dtype=float)
-    dt = t[1] - t[0]
-    n_win = max(1, int(round(2 * math.pi * math.sqrt(m_b * K_d) / dt)))
-    ys = _smooth(y, n_win)
-    amp = 0.5 * np.ptp(ys)
-
-    y_eq = float(np.median(ys[ys.size // 2:]))
-    cross, ext_t, ext_v = np.array([]), [], []
-    for _ in range(3):  # refine y_eq from the extrema it defines
-        e = ys - y_eq
-        cross = _crossings(e, t, 0.02 * amp)
-        edges = np.searchsorted(t, np.concatenate([[0.0], cross, [t[-1] + dt]]))
-        ext_t, ext_v = [], []
-        for i0, i1 in zip(edges[:-1], edges[1:]):
-            if i1 - i0 < 2:
-                continue
-            j = i0 + int(np.argmax(np.abs(e[i0:i1])))
-            ext_t.append(t[j])
-            ext_v.append(ys[j])
-        # The last segment may end stuck or mid-swing; only full half cycles count.
-        ext_v = ext_v[:-1] if len(ext_v) > 2 else ext_v
-        if len(ext_v) >= 3:
-            mids = 0.5 * (np.asarray(ext_v[1:]) + np.asarray(ext_v[:-1]))
-            y_eq = float(np.mean(mids[1:])) if mids.size > 1 else float(mids[0])
-        else:
-            y_eq = float(np.mean(ys[-max(1, ys.size // 10):]))
-            break
-
-    K_c = -y_eq / ref.delta_Fy
-    if not K_c > 0:
-        raise InputError("reference: the static deflection has the wrong sign for delta_Fy "
-                         f"= {ref.delta_Fy} N (y_eq = {y_eq:.4g} m)")
-    k_c, k_d = 1.0 / K_c, 1.0 / K_d
-
-    if cross.size >= 3:
-        half_period = float(np.polyfit(np.arange(cross.size), cross, 1)[0])
-    elif cross.size == 2:
-        half_period = float(cross[1] - cross[0])
-    else:
-        # No oscillation to read: assume a frame mode of about 0.5 Hz.
-        half_period = 1.0
-    omega = math.pi / half_period
-    w2 = omega**2
-    den = m_b * w2**2 - k_d * w2
-    m_a = (m_b * (k_c + k_d) * w2 - k_c * k_d) / den if den != 0 else -1.0
-    if not m_a > 0:
-        # Frequency outside the two-mass relation's range: single-mass fallback.
-        m_a = max(k_c / w2 - m_b, 0.1 * m_b)
-
-    A = np.abs(np.asarray(ext_v) - y_eq)
-    r, b = 0.98, 0.01 * amp
-    if A.size >= 3:
-        X = np.column_stack([A[:-1], -np.ones(A.size - 1)])
-        (r_ls, twob), *_ = np.linalg.lstsq(X, A[1:], rcond=None)
-        r = float(np.clip(r_ls, 0.5, 1.0))
-        b = 0.5 * float(twob)
-    zeta = max(-math.log(r) / math.pi, 1e-3)
-    D_c = 2 * zeta * omega * (m_a + m_b)
-    F_c = max(b / K_c, 1e-3 * abs(ref.delta_Fy))
-    return {"m_a": float(m_a), "K_c": float(K_c), "D_c": float(D_c), "F_c": float(F_c),
-            "y_eq": y_eq, "omega": omega}
-
-
-# --------------------------------------------------------------------------------------------
 # Multiple-shooting NLPs
 
 
@@ -463,7 +168,7 @@ def _grid(ref: Reference, h_target: float, m_b: float, K_d: float) -> _Grid:
     # Velocities from the signal smoothed over one panhead period (noise and ripple would
     # dominate a raw finite difference); they only seed the NLP.
     dt = t[1] - t[0]
-    ys = _smooth(y, max(1, int(round(2 * math.pi * math.sqrt(m_b * K_d) / dt))))
+    ys = smooth(y, max(1, int(round(2 * math.pi * math.sqrt(m_b * K_d) / dt))))
     v = np.interp(tk, t, np.gradient(ys, dt))
     y1 = np.interp(tk, t, y)
     # Quasi-static panhead: (y2 - y1) / K_d balances the force step on m_b.
@@ -563,7 +268,7 @@ def _build(stage: int, grid: _Grid, ref: Reference, fixed: dict[str, float],
         p = ca.vertcat(q[0], q[1], 0, 0, fixed["m_b"], fixed["K_d"], 0)
     else:
         p = ca.vertcat(q[0], q[1], q[2], q[3], fixed["m_b"], fixed["K_d"], fixed["D_d"])
-    Phi, Gam = _transition(p, h, o.substeps)
+    Phi, Gam = transition(p, h, o.substeps)
     Sd, Si = ca.diag(ca.DM(S)), ca.diag(ca.DM(1.0 / S))
     # Scaled transition: x_hat[k+1] = Phi_s x_hat[k] + g_f fh[k] + g_d
     m_parts = [ca.vec(Si @ Phi @ Sd), Si @ Gam[:, 1] * ref.delta_Fy]

@@ -15,7 +15,7 @@ import numpy as np
 
 from .config import MeasurementConfig
 from .errors import InputError
-from .identify import Reference
+from .reference import Reference
 
 #: Fewer samples than this cannot show an oscillation period, a decay and a final value.
 MIN_SAMPLES = 20

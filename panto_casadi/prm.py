@@ -25,6 +25,10 @@ from . import G
 
 #: Public parameter order of the vector p used by every Function of this module.
 PARAM_NAMES = ("m_a", "K_c", "D_c", "F_c", "m_b", "K_d", "D_d")
+#: Estimated in the first identification stage (undamped), in the second, and held fixed.
+STAGE1_NAMES = ("m_a", "K_c")
+STAGE2_NAMES = ("m_a", "K_c", "D_c", "F_c")
+FIXED_NAMES = ("m_b", "K_d", "D_d")
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,10 @@ import casadi as ca
 import numpy as np
 
 from .errors import InputError
-from .identify import STAGE2_NAMES, Reference, residual_jacobian
 from .pam import PAM, POSITION_OUTPUTS
-from .prm import PRMParams, prm_linear
+from .prm import STAGE2_NAMES, PRMParams, prm_linear
+from .prm_sim import residual_jacobian
+from .reference import Reference
 from .steady import OperatingPoint
 
 POSITION_Y6 = POSITION_OUTPUTS.index("y6")
