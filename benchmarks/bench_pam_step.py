@@ -10,7 +10,9 @@ compile time, and one run in CasADi's virtual machine for comparison.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,9 +38,14 @@ def main() -> None:
     args_sim = ([op.alpha1, op.y], [0, 0], [0, 0], [op.contact_force + cfg.step.delta_Fy, 1.0],
                 cfg.step.sample)
 
-    t0 = time.perf_counter()
-    sim = build_simulator(step_function(model), n, jit=True)
-    t_compile = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as cache:  # an empty cache: the first run's cost
+        os.environ["PANTO_CASADI_CACHE"] = cache
+        t0 = time.perf_counter()
+        build_simulator(step_function(model), n, jit=True)
+        t_compile = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        sim = build_simulator(step_function(model), n, jit=True)
+        t_cached = time.perf_counter() - t0
     walls = []
     for _ in range(args.runs):
         t0 = time.perf_counter()
@@ -47,7 +54,8 @@ def main() -> None:
     med = statistics.median(walls)
     print(f"PAM step, {cfg.step.horizon:g} s at {cfg.step.sample * 1e3:g} ms = {n} steps")
     print(f"  model + steady state      {t_model:8.3f} s")
-    print(f"  build + JIT compile       {t_compile:8.3f} s (once per model)")
+    print(f"  build + compile           {t_compile:8.3f} s (first run of a pantograph)")
+    print(f"  build, library cached     {t_cached:8.3f} s (later runs)")
     print(f"  compiled simulation       {med:8.3f} s median of {args.runs} "
           f"(min {min(walls):.3f}, max {max(walls):.3f}); {1e6 * med / n:.1f} us/step; "
           f"target <= 1 s: {'met' if med <= 1.0 else 'NOT met'}")

@@ -68,12 +68,11 @@ exactly degenerate event (v1 ~ 0 with |phi| ~ 1) may show a larger value.
 
 from __future__ import annotations
 
-import functools
 import math
-import os
-import tempfile
 
 import casadi as ca
+
+from .compiled import compile_function
 
 __all__ = ["build_step", "build_simulator"]
 
@@ -208,17 +207,6 @@ def build_step(
     )
 
 
-@functools.lru_cache(maxsize=1)
-def _jit_dir() -> str:
-    """The folder for the JIT's temporary sources and libraries: without it CasADi writes them
-    into the current working directory (and leaves them there if the process is killed). CasADi
-    gives them unique names and removes them when the Function is destroyed, so one folder per
-    user serves every run."""
-    path = os.path.join(tempfile.gettempdir(), f"panto_casadi_jit-{os.getuid()}")
-    os.makedirs(path, mode=0o700, exist_ok=True)
-    return path + os.sep
-
-
 def build_simulator(
     step: ca.Function,
     n_steps: int,
@@ -231,23 +219,13 @@ def build_simulator(
 
     Returns Function name(q0, v0, phi0, u, h) -> (Q, V, PHI, RES), each n x n_steps (RES
     1 x n_steps): the states after each step. With ``jit=True`` the step is compiled by the
-    system C compiler when the simulator is built: for a 2-DOF nonlinear model this took ~0.5 s
-    and made 20 000 steps ~4x faster (0.03 s instead of 0.12 s in CasADi's virtual machine);
-    worth it for repeated calls, not for a single short run. Needs a C compiler (gcc/cc).
+    system C compiler (:mod:`panto_casadi.compiled`, cached on disk by the code's hash): for a
+    2-DOF nonlinear model this took ~0.5 s and made 20 000 steps ~4x faster (0.03 s instead of
+    0.12 s in CasADi's virtual machine), for the PAM ~2 s and ~20x. An MX step (inline=False)
+    keeps its calls to the Newton iteration, which is then compiled once.
     """
     if jit:
-        # An SX step compiles as one flat algorithm; an MX step (inline=False) keeps its calls
-        # to the Newton iteration, which is then compiled once.
-        ins = step.sx_in() if step.is_a("SXFunction") else step.mx_in()
-        step = ca.Function(
-            step.name(),
-            ins,
-            step.call(ins),
-            step.name_in(),
-            step.name_out(),
-            {"jit": True, "compiler": "shell", "jit_name": "panto_jit",
-             "jit_options": {"flags": list(compiler_flags), "directory": _jit_dir()}},
-        )
+        step = compile_function(step, compiler_flags)
     acc = step.mapaccum(f"{name}_acc", n_steps, 3)
     q0, v0, phi0 = (ca.MX.sym(s, step.size1_in(i)) for i, s in enumerate(("q0", "v0", "phi0")))
     u, h = ca.MX.sym("u", step.size1_in(3)), ca.MX.sym("h")

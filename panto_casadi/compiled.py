@@ -1,0 +1,62 @@
+"""A CasADi Function compiled to machine code with the system C compiler, cached on disk.
+
+The PAM's time step generates ~0.4 MB of C that takes gcc ~2 s to compile; the same pantograph
+gives the same code, so the shared library is kept under a name made of the code's hash and
+reused by later runs. The cache lives in ``$PANTO_CASADI_CACHE``, else
+``$XDG_CACHE_HOME/panto_casadi``, else ``~/.cache/panto_casadi``; deleting it is always safe.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from .errors import SolverError
+
+
+def compiler() -> str | None:
+    """The system C compiler, or None."""
+    return shutil.which("gcc") or shutil.which("cc")
+
+
+def cache_dir() -> Path:
+    env = os.environ.get("PANTO_CASADI_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "panto_casadi"
+
+
+def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
+    """``f`` as an external Function loaded from a cached shared library.
+
+    Raises SolverError if there is no C compiler or the compilation fails.
+    """
+    cc = compiler()
+    if cc is None:
+        raise SolverError("no C compiler (gcc or cc) found for compiling the time stepper")
+    name = f.name()
+    gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    gen.add(f)
+    source = gen.dump()
+    key = hashlib.sha256("\n".join([source, cc, *flags, ca.__version__]).encode()).hexdigest()
+    cache = cache_dir()
+    lib = cache / f"{name}_{key[:24]}.so"
+    if not lib.exists():
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+            c_file, so_file = Path(tmp) / f"{name}.c", Path(tmp) / f"{name}.so"
+            c_file.write_text(source)
+            p = subprocess.run([cc, *flags, "-fPIC", "-shared", str(c_file), "-o", str(so_file),
+                                "-lm"], capture_output=True, text=True)
+            if p.returncode != 0:
+                first = (p.stderr.strip().splitlines() or ["?"])[0]
+                raise SolverError(f"compiling {name} failed: {first}")
+            os.replace(so_file, lib)  # atomic: concurrent runs never load a partial library
+    return ca.external(name, str(lib))
