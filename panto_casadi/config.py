@@ -210,10 +210,14 @@ class Config:
         """Cross-field checks that a single field cannot express."""
         if self.pam is None and self.measurement is None:
             raise InputError("pam: missing (a config needs a 'pam' or a 'measurement' section)")
+        if self.pam is not None and self.measurement is not None:
+            raise InputError("measurement: a config describes either an articulated model "
+                             "('pam') or a measured reference ('measurement'), not both")
         if self.pam is None and self.prm.fixed is None:
             raise InputError("prm.fixed: missing (needed with a measurement and no 'pam')")
-        if self.step.sample * 10 > self.step.horizon:
-            raise InputError("step.sample: must be at most a tenth of step.horizon")
+        if self.step.sample * 100 > self.step.horizon:
+            raise InputError(f"step.horizon: {self.step.horizon:g} s holds fewer than 100 samples "
+                             f"of step.sample = {self.step.sample:g} s")
         if not math.isfinite(self.step.delta_Fy):
             raise InputError("step.delta_Fy: must be finite")
         if self.pam is not None:
@@ -351,8 +355,3 @@ def from_dict(data: dict, source: Path | None = None) -> Config:
 def load(path: Path) -> Config:
     """Load and validate a config file."""
     return from_dict(read_yaml(path), source=Path(path))
-
-
-def field_docs(cls) -> dict[str, str]:
-    """Field name → docstring, for help texts."""
-    return {f.name: f.metadata.get("doc", "") for f in dataclasses.fields(cls)}

@@ -407,7 +407,14 @@ def read_result(path: Path, config_path: Path | str = "CONFIG") -> PRMParams:
                          f"'python -m panto_casadi.identify {config_path}' first "
                          "(or pass --result)")
     try:
-        prm = json.loads(path.read_text())["prm"]
+        result = json.loads(path.read_text())
+    except ValueError as e:
+        raise InputError(f"{path}: not JSON ({e})") from None
+    if isinstance(result, dict) and result.get("status") == "failed":
+        raise InputError(f"{path}: the identification failed ({result.get('message', '?')}); "
+                         "nothing to export")
+    try:
+        prm = result["prm"]
         return PRMParams(**{k: float(prm[k]) for k in PARAM_NAMES})
     except (ValueError, KeyError, TypeError) as e:
         raise InputError(f"{path}: not an identify result with a 'prm' section ({e})") from None
@@ -435,7 +442,7 @@ def main(argv=None) -> int:
     p = parser("python -m panto_casadi.export", DESCRIPTION)
     p.add_argument("--result", type=Path, default=None,
                    help="identify's result.json with the PRM values "
-                        "(default: results/<config name>/result.json)")
+                        "(default: DIR/result.json)")
     p.add_argument("--step", type=float, default=DEFAULT_H,
                    help=f"default step PRM_H written to prm_params.h [s] (default: {DEFAULT_H:g})")
     args = p.parse_args(argv)
@@ -443,9 +450,9 @@ def main(argv=None) -> int:
         raise InputError(f"--step: must be > 0 s, got {args.step}")
     log = Progress(args.quiet)
     cfg = config_mod.load(args.config)
-    result = args.result or default_out(args.config, cfg.name) / "result.json"
-    prm = read_result(result, args.config)  # before anything is written
     out = args.out or default_out(args.config, cfg.name)
+    result = args.result or out / "result.json"
+    prm = read_result(result, args.config)  # before anything is written
     written = export_all(cfg, prm, out, log=log, h=args.step)
     print(f"exported the PRM of {result}" + (" and the PAM" if cfg.pam is not None else "")
           + f" of {cfg.name}: {len(written)} files in {out}")

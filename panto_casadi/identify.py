@@ -13,7 +13,7 @@ Discretization. The shooting grid (``IdentifyOptions.shooting_interval_s``, far 
 1 ms reference) holds the friction force constant per interval. The smooth part is integrated
 with 2-stage Gauss-Legendre collocation, which for this linear system with piecewise constant
 input is the (2,2) Pade approximant of the matrix exponential of the input-augmented system.
-It is symplectic: no numerical damping (the panhead mode's physical damping ratio is ~0.001 and
+It is symplectic: no numerical damping (the panhead mode's physical damping ratio is ~0.0015 and
 a damped scheme would bias D_c), and fourth order in phase. Its transition matrices depend on
 the parameters only, so they are computed once per NLP and shared by all intervals.
 
@@ -82,11 +82,12 @@ class IdentifyOptions:
     bound_factor: float = 1e3
     """Parameters are kept within [start / f, start * f], which also keeps them positive [-]."""
     sim_dt: float = 1e-3
+    """Time step of the exact-friction forward simulation of the PRM (``simulate_prm``), used
+    by the polish and the reported fit [s]."""
     polish_steps: int = 3
     """Gauss-Newton steps on eq. (14) with the exact per-step friction simulation after stage
     2 (0: none). The NLP holds the friction force constant per shooting interval, which biases
     D_c by up to a few per cent on friction-dominated records; the polish removes that."""
-    """Time step of the forward simulation of the fitted PRM (``simulate_prm``) [s]."""
 
     def validate(self) -> None:
         if not (self.shooting_interval_s > 0 and math.isfinite(self.shooting_interval_s)):
@@ -131,7 +132,7 @@ class IdentifyResult:
     """{rms_m [m], nrmse [-] (rms over the reference's peak-to-peak)}, from ``simulate_prm``
     of the identified PRM (exact discrete friction, ``sim_dt`` step) against the reference."""
     solver: dict = field(default_factory=dict)
-    """{iterations, wall_s [s] (both stages, from building the NLPs to the last solve),
+    """{iterations, wall_s [s] (both stages and the polish, from building the NLPs to the end),
     build_s [s], steps: list of per-solve progress dicts}."""
     t: np.ndarray | None = None
     """Reference sample times [s]."""
@@ -489,17 +490,16 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
     dt = min(options.sim_dt, t[1] - t[0])
     if options.polish_steps:
         prm, taken = polish(prm, damped, dt, options.polish_steps)
-        y = simulate_prm(prm, damped, t, dt=dt) - np.asarray(damped.y)
-        report(3, None, {"iter_count": taken, "return_status": "Gauss-Newton"}, float(y @ y))
-        m_a = prm.m_a
+    y_fit = simulate_prm(prm, damped, t, dt=dt)
+    res = y_fit - np.asarray(damped.y)
+    if options.polish_steps:
+        report(3, None, {"iter_count": taken, "return_status": "Gauss-Newton"}, float(res @ res))
     wall = time.perf_counter() - t_start
 
-    y_fit = simulate_prm(prm, damped, t, dt=min(options.sim_dt, t[1] - t[0]))
-    res = y_fit - np.asarray(damped.y)
     rms = float(np.sqrt(np.mean(res**2)))
     return IdentifyResult(
         status="ok", message="", stage1=stage1, prm=prm,
-        F_ext_N=F_ext_eq15(m_a, fx["m_b"], damped.F_y0),
+        F_ext_N=F_ext_eq15(prm.m_a, fx["m_b"], damped.F_y0),
         fit={"rms_m": rms, "nrmse": rms / float(np.ptp(damped.y))},
         solver={"iterations": total_iter, "wall_s": wall, "build_s": build_s, "steps": steps},
         t=t, y_ref=np.asarray(damped.y), y_fit=y_fit)

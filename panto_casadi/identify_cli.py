@@ -11,8 +11,7 @@ import sys
 from pathlib import Path
 
 from . import config as config_mod
-from . import fileio, measurement, plots, steady, step, validate
-from . import pam as pam_mod
+from . import fileio, measurement, plots, step, validate
 from .cli import Progress, default_out, parser, run
 from .errors import InputError
 from .identify import IdentifyOptions, IdentifyResult, Reference, identify
@@ -62,11 +61,12 @@ def _fixed(cfg: config_mod.Config) -> dict:
 
 
 def references(cfg: config_mod.Config, log):
-    """(damped reference, undamped reference or None, PAM outputs to write or {})."""
+    """(damped reference, undamped reference or None, PAM outputs to write or {},
+    (PAM model, operating point) or None)."""
     if cfg.measurement is not None:
         ref = measurement.load(cfg.measurement)
         log(f"measured reference: {ref.t.size} samples over {ref.t[-1]:.2f} s")
-        return ref, None, {}
+        return ref, None, {}, None
     from .pam_cli import build_model, step_files, write_pam_outputs
 
     model, op = build_model(cfg, log)
@@ -84,7 +84,7 @@ def references(cfg: config_mod.Config, log):
         write_pam_outputs(out, model, op, {"step": damped.summary(),
                                            "step_undamped": undamped.summary()})
 
-    return refs[0], refs[1], {"pam": write_pam}
+    return refs[0], refs[1], {"pam": write_pam}, (model, op)
 
 
 def result_json(cfg, res: IdentifyResult, frf: dict | None = None,
@@ -110,19 +110,22 @@ def result_json(cfg, res: IdentifyResult, frf: dict | None = None,
     return out
 
 
-def print_table(res: IdentifyResult, unc=None) -> None:
-    """The identified values beside Table 2; with ``unc`` (validate.Uncertainty) also each
-    parameter's standard error and 95 % interval."""
+def print_table(res: IdentifyResult, unc=None, table2: bool = True) -> None:
+    """The identified values, beside the paper's Table 2 (a DSA150 modelled by the PAM) when
+    ``table2``; with ``unc`` (validate.Uncertainty) also each parameter's standard error and
+    95 % interval."""
     p = res.prm
     iv = f"{'std':>11}{'95 % interval (*)':>26}" if unc is not None else ""
-    print(f"{'':6}{'identified':>14}{iv}{'paper Table 2':>16}{'deviation':>11}  unit")
+    t2 = f"{'paper Table 2':>16}{'deviation':>11}" if table2 else ""
+    print(f"{'':6}{'identified':>14}{iv}{t2}  unit")
     for i, k in enumerate(("m_a", "K_c", "D_c", "F_c")):
         v, ref = getattr(p, k), PAPER_TABLE2[k]
         iv = ""
         if unc is not None:
             lo, hi = unc.ci95[i]
             iv = f"{unc.std[i]:11.3g}{f'[{lo:.6g}, {hi:.6g}]':>26}"
-        print(f"{k:6}{v:14.5g}{iv}{ref:16.5g}{100 * (v / ref - 1):+10.1f}%  {UNITS[k]}")
+        t2 = f"{ref:16.5g}{100 * (v / ref - 1):+10.1f}%" if table2 else ""
+        print(f"{k:6}{v:14.5g}{iv}{t2}  {UNITS[k]}")
     pad = " " * 37 if unc is not None else ""
     for k in ("m_b", "K_d", "D_d"):
         print(f"{k:6}{getattr(p, k):14.5g}{pad}{'(fixed)':>16}{'':11}  {UNITS[k]}")
@@ -143,7 +146,10 @@ def _progress_line(log):
         sigma = "" if d["sigma"] is None else f", sigma {d['sigma']:.0e}"
         name = {1: "stage 1 (m_a, K_c; undamped)", 2: "stage 2 (all four)",
                 3: "polish (Gauss-Newton, exact friction)"}[d["stage"]]
-        log(f"{name}{sigma}: {d['iterations']} iterations, objective {d['objective']:.4g}, "
+        # The NLPs report their scaled objective; the polish the sum of squares of eq. (14).
+        what = "sum of squares" if d["stage"] == 3 else "objective"
+        unit = " m^2" if d["stage"] == 3 else ""
+        log(f"{name}{sigma}: {d['iterations']} iterations, {what} {d['objective']:.4g}{unit}, "
             f"{d['status']}, t = {d['wall_s']:.2f} s")
     return cb
 
@@ -157,12 +163,13 @@ def main(argv=None) -> int:
     log = Progress(args.quiet)
     cfg = config_mod.load(args.config)
     out = args.out or default_out(args.config, cfg.name)
-    damped, undamped, writers = references(cfg, log)
+    options = _options(cfg)
+    damped, undamped, writers, pam_model = references(cfg, log)
     guess = None
     if cfg.prm.guess is not None:
         g = cfg.prm.guess
         guess = PRMParams(m_a=g.m_a, K_c=g.K_c, D_c=g.D_c, F_c=g.F_c, **_fixed(cfg))
-    res = identify(damped, _fixed(cfg), undamped=undamped, options=_options(cfg), guess=guess,
+    res = identify(damped, _fixed(cfg), undamped=undamped, options=options, guess=guess,
                    progress=_progress_line(log))
     if res.status != "ok":
         fileio.write_json(out / "result.json", result_json(cfg, res))
@@ -172,11 +179,10 @@ def main(argv=None) -> int:
     for write in writers.values():
         write(out)
     log("confidence intervals (Gauss-Newton, finite-difference Jacobian)")
-    unc = validate.uncertainty(res.prm, damped, dt=_options(cfg).sim_dt)
+    unc = validate.uncertainty(res.prm, damped, dt=options.sim_dt)
     frf = None
-    if cfg.pam is not None:
-        model = pam_mod.build(cfg.pam)
-        fr = validate.frequency_response(model, steady.solve(model), res.prm)
+    if pam_model is not None:
+        fr = validate.frequency_response(*pam_model, res.prm)
         frf = fr.summary()
         fig = plots.frf(fr.f_hz, fr.pam, fr.prm,
                         f"{cfg.name}: receptance at the panhead, linearized PAM and PRM "
@@ -199,7 +205,7 @@ def main(argv=None) -> int:
     fileio.write_json(out / "result.json", result_json(cfg, res, frf, unc.to_json()))
     print(f"PRM of {cfg.name} identified from the {source} step response "
           f"(delta_Fy = {damped.delta_Fy:g} N)")
-    print_table(res, unc)
+    print_table(res, unc, table2=cfg.measurement is None)
     if frf is not None:
         fp, fr_ = frf["pam_resonances_Hz"], frf["prm_resonances_Hz"]
         print(f"frf: resonances PAM {fp[0]:.3f}, {fp[1]:.3f} Hz; PRM {fr_[0]:.3f}, "

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import casadi as ca
@@ -13,6 +12,7 @@ from . import config as config_mod
 from . import fileio, kinematics, plots, steady, step
 from . import pam as pam_mod
 from .cli import Progress, default_out, parser, run
+from .errors import InputError
 from .pam import contact_force
 
 DESCRIPTION = """\
@@ -29,6 +29,9 @@ and a "step" entry in pam.json. Exit status 2 on bad input, 3 on a solver failur
 
 def build_model(cfg: config_mod.Config, log=lambda m: None):
     """Config → (PAM model, operating point), with the range checks of the config."""
+    if cfg.pam is None:
+        raise InputError(f"{cfg.source or 'config'}: no 'pam' section (a measurement-only config "
+                         "has no articulated model to build)")
     kinematics.check_closure(cfg.pam)
     # Progress is logged only once a phase has succeeded, so a bad input's error stays the only
     # line on stderr.
@@ -133,7 +136,10 @@ def main(argv=None) -> int:
     summary = write_pam_outputs(out, model, op, extra)
     print_summary(cfg, op)
     if "step" in summary:
-        print("step response:", json.dumps(summary["step"]))
+        s = summary["step"]
+        print(f"step of {s['delta_Fy_N']:g} N ({'undamped' if s['undamped'] else 'damped'}): "
+              f"alpha1 {s['alpha1_min_deg']:.3f} to {s['alpha1_max_deg']:.3f} deg, final y5 - Y5 "
+              f"{1e3 * s['y5_final_m']:.2f} mm, {s['samples']} samples in {s['wall_s']:.2f} s")
     print(f"wrote {out}/pam.json, torques.png, coefficients.png" +
           (", pam_step.csv, step.png" if args.step else ""))
     return 0

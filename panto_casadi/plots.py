@@ -82,13 +82,15 @@ def frf(f_hz, H_pam, H_prm, title: str, modes_pam=(), modes_prm=()):
 
     ``modes_*`` are natural frequencies [Hz], marked as vertical lines.
     """
+    from .validate import FrequencyResponse
+
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 2]})
     for H, style, label, modes, color in ((H_pam, "-", "PAM (linearized)", modes_pam, "C0"),
                                           (H_prm, "--", "PRM (identified)", modes_prm, "C1")):
         H = np.asarray(H)
-        a1.semilogx(f_hz, 20 * np.log10(np.abs(H)), style, color=color, lw=1.2, label=label)
-        a2.semilogx(f_hz, np.rad2deg(np.unwrap(np.angle(H))), style, color=color, lw=1.2)
+        a1.semilogx(f_hz, FrequencyResponse.db(H), style, color=color, lw=1.2, label=label)
+        a2.semilogx(f_hz, FrequencyResponse.phase_deg(H), style, color=color, lw=1.2)
         for fn in modes:
             a1.axvline(fn, color=color, ls=":", lw=0.8)
     a1.set_ylabel(r"$|H|$ [dB re 1 m/N]")

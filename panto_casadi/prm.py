@@ -25,8 +25,7 @@ from . import G
 
 #: Public parameter order of the vector p used by every Function of this module.
 PARAM_NAMES = ("m_a", "K_c", "D_c", "F_c", "m_b", "K_d", "D_d")
-#: Estimated in the first identification stage (undamped), in the second, and held fixed.
-STAGE1_NAMES = ("m_a", "K_c")
+#: Estimated in the second identification stage (the first estimates m_a, K_c), and fixed.
 STAGE2_NAMES = ("m_a", "K_c", "D_c", "F_c")
 FIXED_NAMES = ("m_b", "K_d", "D_d")
 
@@ -53,11 +52,6 @@ class PRMParams:
     def as_vector(self) -> list[float]:
         """Parameters in the public order p = [m_a, K_c, D_c, F_c, m_b, K_d, D_d]."""
         return [float(v) for v in astuple(self)]
-
-    @classmethod
-    def from_vector(cls, p) -> PRMParams:
-        """Inverse of ``as_vector``."""
-        return cls(*(float(v) for v in p))
 
     def replace(self, **changes: float) -> PRMParams:
         """A copy with some fields changed."""

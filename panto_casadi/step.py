@@ -7,9 +7,10 @@ step that takes the arm below it is refused. The PRM is later excited by the sam
 
 Time stepping: implicit midpoint for the smooth forces with the joints' and the panhead's dry
 friction as relaxed complementarity driven to sigma_min (see :mod:`panto_casadi.friction`).
-Implicit midpoint adds no numerical damping, which matters here: the panhead mode's physical
-damping ratio is about 0.001 and implicit Euler at 1 ms would add about omega*h/2 = 0.018 and
-bias the identified D_c. The whole horizon runs as one CasADi ``mapaccum`` call.
+Implicit midpoint adds no numerical damping, which matters here: the coupled panhead mode of
+the dsa150 (7.7 Hz) has a physical damping ratio of about 0.0015, and implicit Euler at 1 ms
+would add about omega*h/2 = 0.024, sixteen times more, and bias the identified D_c. The whole
+horizon runs as one CasADi ``mapaccum`` call of the compiled step.
 
 The undamped variant (all viscous coefficients and dry-friction levels zero) feeds the first
 identification stage. It is the same compiled simulator with a dissipation factor kappa = 0

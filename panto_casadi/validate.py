@@ -60,6 +60,10 @@ class LinearModel:
             out[i] = self.c @ np.linalg.solve(2j * np.pi * fi * np.eye(n) - self.A, self.b)
         return out
 
+    def static(self) -> float:
+        """Receptance at 0 Hz, c (-A)^-1 b [m/N]: the static compliance at the panhead."""
+        return float(self.c @ np.linalg.solve(-self.A, self.b))
+
     def modes(self) -> list[dict]:
         """Oscillatory modes from the eigenvalues, by rising natural frequency.
 
@@ -106,6 +110,10 @@ class FrequencyResponse:
     """PRM receptance d y2 / d(-F_y) [m/N, complex]."""
     pam_modes: list[dict]
     prm_modes: list[dict]
+    pam_static: float
+    """PAM receptance at 0 Hz [m/N]."""
+    prm_static: float
+    """PRM receptance at 0 Hz (K_c + K_d) [m/N]."""
 
     @staticmethod
     def db(H) -> np.ndarray:
@@ -142,17 +150,17 @@ class FrequencyResponse:
                 float(np.interp(m["f_n_Hz"], self.f_hz, err)) for m in self.pam_modes[:2]],
             "max_magnitude_error_dB": float(abs(err[i])),
             "max_magnitude_error_at_Hz": float(self.f_hz[i]),
-            "static_receptance_m_per_N": {"pam": float(abs(self.pam[0])),
-                                          "prm": float(abs(self.prm[0]))},
+            "static_receptance_m_per_N": {"pam": self.pam_static, "prm": self.prm_static},
         }
 
 
 def frequency_grid(band=BAND_HZ, n: int = 2000, extra=()) -> np.ndarray:
     """Log-spaced frequencies [Hz] over ``band``, with ``extra`` frequencies inside it added.
 
-    The panhead mode's damping ratio is about 0.001, so its peak is 0.01 Hz wide at 6 Hz,
-    narrower than the grid spacing: adding the natural frequencies puts the peaks on the grid,
-    otherwise the largest magnitude error would depend on where the grid happens to fall.
+    The panhead mode's damping ratio is about 0.0015, so its peak is about 0.02 Hz wide at
+    7.7 Hz (dsa150), narrower than the grid spacing: adding the natural frequencies puts the
+    peaks on the grid, otherwise the largest magnitude error would depend on where the grid
+    happens to fall.
     """
     lo, hi = band
     if not (0 < lo < hi and math.isfinite(hi)):
@@ -193,7 +201,8 @@ def compare(lin_pam: LinearModel, lin_prm: LinearModel, band=BAND_HZ,
         H2 = np.concatenate([H2, lin_prm.receptance(f_new)])
         order = np.argsort(f)
         f, H1, H2 = f[order], H1[order], H2[order]
-    return FrequencyResponse(f_hz=f, pam=H1, prm=H2, pam_modes=m_pam, prm_modes=m_prm)
+    return FrequencyResponse(f_hz=f, pam=H1, prm=H2, pam_modes=m_pam, prm_modes=m_prm,
+                             pam_static=lin_pam.static(), prm_static=lin_prm.static())
 
 
 # --------------------------------------------------------------------------------------------

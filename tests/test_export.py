@@ -212,6 +212,38 @@ def test_pam_ode_takes_the_raising_torque_as_input(functions, dsa150_model, dsa1
                                    rtol=1e-12, atol=1e-12)
 
 
+def test_pam_ode_dry_friction_opposes_the_rates(functions, dsa150_model, dsa150):
+    """Away from rest the exported ODE adds dry friction that opposes each rate: its
+    acceleration minus the friction-free model's is -M^-1 [mu_alpha sgn(alpha1'), F_d sgn(y')],
+    with mu_alpha = sum_j T_d,j |d theta_j / d alpha1| computed here from the joint angles by
+    finite differences (not from the model's friction expression)."""
+    from panto_casadi.kinematics import constraints
+    from panto_casadi.pam import JOINT_ANGLES, raising_torque
+
+    a = ca.SX.sym("a")
+    c = constraints(dsa150.pam, a)
+    angles = ca.Function("angles", [a], [ca.vertcat(*[c[k] for k in JOINT_ANGLES])])
+    j = dsa150.pam.joints
+    T_d = np.array([j.joint1.dry, j.joint2.dry, j.joint3.dry, j.joint4.dry, j.joint5.dry])
+    rng = np.random.default_rng(11)
+    lo, hi = np.radians(dsa150.pam.range_deg)
+    for _ in range(10):
+        a1 = rng.uniform(lo + 0.05, hi - 0.05)
+        rates = rng.choice([-1.0, 1.0], 2) * rng.uniform(0.01, 0.5, 2)
+        x = [a1, rng.normal(0, 0.01), *rates]
+        u = [float(raising_torque(dsa150.pam, a1)), F_Y0]
+        got = np.array(functions["pam_ode"](x, u)).ravel()
+        free = np.array(dsa150_model.ode(x, F_Y0)).ravel()
+        h = 1e-6
+        dtheta = (np.array(angles(a1 + h)) - np.array(angles(a1 - h))).ravel() / (2 * h)
+        mu = np.array([T_d @ np.abs(dtheta), dsa150.pam.panhead_springs.dry])
+        M = np.array(dsa150_model.mass_matrix([a1, x[1]]))
+        expected = free[2:] - np.linalg.solve(M, mu * np.sign(rates))
+        np.testing.assert_allclose(got[2:], expected, rtol=1e-7, atol=1e-10)
+        # and the friction does negative power
+        assert (mu * np.sign(rates)) @ rates > 0
+
+
 # ------------------------------------------------------- prm_step against the reference
 
 

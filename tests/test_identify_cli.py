@@ -139,3 +139,37 @@ def test_ipopt_failure_names_the_stage_and_writes_status_failed(tmp_path):
     r = json.loads((out / "result.json").read_text())  # complete, replaced atomically
     assert r["status"] == "failed" and "stage 2" in r["message"]
     assert not (out / "waveforms.csv").exists()
+
+
+def test_pam_command_on_a_measurement_only_config(tmp_path):
+    cfg = _measurement_config(tmp_path, _measured_csv())
+    p = subprocess.run([sys.executable, "-m", "panto_casadi.pam", str(cfg), "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines() == [
+        f"error: {cfg}: no 'pam' section (a measurement-only config has no articulated model "
+        "to build)"]
+
+
+def test_config_with_both_pam_and_measurement_is_refused(tmp_path):
+    cfg = _measurement_config(tmp_path, _measured_csv())
+    d = yaml.safe_load(cfg.read_text())
+    d["pam"] = yaml.safe_load(DSA150.read_text())["pam"]
+    cfg.write_text(yaml.safe_dump(d))
+    p = _identify(cfg, "--out", tmp_path / "out", timeout=120)
+    assert p.returncode == 2
+    assert p.stderr.strip().startswith("error: measurement: a config describes either")
+    assert not (tmp_path / "out").exists()
+
+
+def test_export_refuses_a_failed_result(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "result.json").write_text(json.dumps({"status": "failed",
+                                                 "message": "stage 2: IPOPT returned X"}))
+    p = subprocess.run([sys.executable, "-m", "panto_casadi.export", str(DSA150), "--out",
+                        str(out)], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 2
+    assert "the identification failed (stage 2: IPOPT returned X)" in p.stderr
+    assert sorted(f.name for f in out.iterdir()) == ["result.json"]

@@ -141,7 +141,8 @@ def test_steady_state_balances_eq13(dsa150, dsa150_model):
 
 
 def test_equivalent_frame_matches_the_linearized_equations(dsa150, dsa150_model):
-    """m_eq and k_eq reproduce the linearized PAM's frame frequency with the panhead clamped."""
+    """k_eq against finite differences of the ODE, m_eq against the independently coded
+    kinetic energy of tests/pam_reference.py."""
     m = dsa150_model
     op = steady.solve(m)
     x0 = ca.DM([op.alpha1, op.y, 0, 0])
@@ -151,10 +152,20 @@ def test_equivalent_frame_matches_the_linearized_equations(dsa150, dsa150_model)
     h = 1e-7
     acc = lambda a1: float(m.ode(ca.DM([a1, op.y, 0, 0]), Fy)[2])  # noqa: E731
     da = (acc(op.alpha1 + h) - acc(op.alpha1 - h)) / (2 * h)
-    J = float(m.coefficients(op.alpha1)[0])
     M = np.asarray(m.mass_matrix(x0[:2]))
     # alpha1-row stiffness with y held: -dQ/dalpha1 = k_aa; accelerations mix through M^-1
     Minv = np.linalg.inv(M)
     k_aa_from_ode = -da / Minv[0, 0]
     assert k_aa_from_ode == pytest.approx(op.stiffness_eq * op.s**2, rel=1e-4)
-    assert op.mass_eq == pytest.approx(J / op.s**2 - 12.2, rel=1e-12)
+    # m_eq from the independently coded kinetic energy: M5 rising at 1 m/s with the panhead
+    # riding along (y' = 0) carries (m_eq + M6) / 2 J
+    def guess(a1):
+        out = m.positions(alpha1=a1, y=0)
+        return float(out["alpha2"]), float(out["alpha3"])
+
+    ref = ReferencePAM(dsa150.pam, guess)
+    q = np.array([op.alpha1, op.y])
+    s_ref = ref._d(op.alpha1)["A"][1]
+    T = ref.lagrangian(q, np.array([1 / s_ref, 0.0])) - ref.lagrangian(q, np.zeros(2))
+    assert op.mass_eq == pytest.approx(2 * T - dsa150.pam.bodies.panhead.mass, rel=1e-8)
+    assert op.s == pytest.approx(s_ref, rel=1e-9)

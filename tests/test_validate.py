@@ -77,6 +77,7 @@ def test_pam_receptance_is_its_equivalent_chain(dsa150_model):
     # Static limit: frame and panhead springs in series.
     H0 = lin.receptance([1e-6])[0]
     assert H0.real == pytest.approx(1 / op.stiffness_eq + 1 / chain[4], rel=1e-6)
+    assert lin.static() == pytest.approx(1 / op.stiffness_eq + 1 / chain[4], rel=1e-9)
 
 
 def test_frequency_response_summary(dsa150_model):
@@ -88,6 +89,9 @@ def test_frequency_response_summary(dsa150_model):
     assert s["band_Hz"] == [0.1, 20.0]
     assert s["max_magnitude_error_dB"] < 1e-6  # the PAM's own equivalent PRM matches it
     assert 0.2 < s["pam_resonances_Hz"][0] < 0.5 and 5 < s["pam_resonances_Hz"][1] < 10
+    # 0 Hz, not the band's lowest frequency: frame and panhead springs in series, K_c + K_d
+    assert s["static_receptance_m_per_N"]["prm"] == pytest.approx(exact.K_c + exact.K_d, rel=1e-9)
+    assert s["static_receptance_m_per_N"]["pam"] == pytest.approx(exact.K_c + exact.K_d, rel=1e-6)
 
     # A 2 % heavier frame mass moves the antiresonance sqrt((k1 + k2) / m1) / 2 pi by 1 %,
     # where the error then peaks; the grid refinement must find that peak.
