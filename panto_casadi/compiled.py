@@ -3,7 +3,8 @@
 The PAM's time step generates ~0.4 MB of C that takes gcc ~2 s to compile; the same pantograph
 gives the same code, so the shared library is kept under a name made of the code's hash and
 reused by later runs. The cache lives in ``$PANTO_CASADI_CACHE``, else
-``$XDG_CACHE_HOME/panto_casadi``, else ``~/.cache/panto_casadi``; deleting it is always safe.
+``$XDG_CACHE_HOME/panto_casadi``, else ``~/.cache/panto_casadi`` (a per-user temporary folder
+when that cannot be created); deleting it is always safe.
 """
 
 from __future__ import annotations
@@ -47,9 +48,13 @@ def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Fu
     source = gen.dump()
     key = hashlib.sha256("\n".join([source, cc, *flags, ca.__version__]).encode()).hexdigest()
     cache = cache_dir()
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+    except OSError:  # e.g. a read-only home: a per-user temporary folder still caches the run
+        cache = Path(tempfile.gettempdir()) / f"panto_casadi-{os.getuid()}"
+        cache.mkdir(parents=True, exist_ok=True)
     lib = cache / f"{name}_{key[:24]}.so"
     if not lib.exists():
-        cache.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=cache) as tmp:
             c_file, so_file = Path(tmp) / f"{name}.c", Path(tmp) / f"{name}.so"
             c_file.write_text(source)
