@@ -18,6 +18,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from . import fileio
 from .errors import SolverError
 
 
@@ -55,13 +56,14 @@ def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Fu
         cache.mkdir(parents=True, exist_ok=True)
     lib = cache / f"{name}_{key[:24]}.so"
     if not lib.exists():
-        with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            c_file, so_file = Path(tmp) / f"{name}.c", Path(tmp) / f"{name}.so"
+        # atomic rename: concurrent runs never load a partial library
+        with tempfile.TemporaryDirectory(dir=cache) as tmp, \
+                fileio.replacing(lib, executable=True) as so_file:
+            c_file = Path(tmp) / f"{name}.c"
             c_file.write_text(source)
             p = subprocess.run([cc, *flags, "-fPIC", "-shared", str(c_file), "-o", str(so_file),
                                 "-lm"], capture_output=True, text=True)
             if p.returncode != 0:
                 first = (p.stderr.strip().splitlines() or ["?"])[0]
                 raise SolverError(f"compiling {name} failed: {first}")
-            os.replace(so_file, lib)  # atomic: concurrent runs never load a partial library
     return ca.external(name, str(lib))

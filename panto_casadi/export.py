@@ -29,7 +29,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable
@@ -38,6 +37,7 @@ from pathlib import Path
 import casadi as ca
 
 from . import G, fileio
+from .compiled import compiler as find_compiler
 from .config import PAMConfig
 from .errors import InputError
 from .friction import build_step
@@ -313,35 +313,11 @@ def generated_sources(prm_funcs: list[ca.Function], pam_funcs: list[ca.Function]
 
 def _compile_so(c_files: list[Path], target: Path, compiler: str) -> None:
     """Compile into a temporary name next to target, then rename: never a half-written .so."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    os.close(fd)
-    try:
-        cmd = [compiler, *SO_FLAGS, *map(str, c_files), "-o", tmp, "-lm"]
+    with fileio.replacing(target, executable=True) as tmp:
+        cmd = [compiler, *SO_FLAGS, *map(str, c_files), "-o", str(tmp), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True)
         if r.returncode != 0:
             raise RuntimeError(f"{' '.join(cmd)} failed:\n{r.stderr}")
-        _readable(Path(tmp), executable=True)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def _readable(path: Path, executable: bool = False) -> None:
-    """Temporary files are created 0600; exported files are meant to be shared."""
-    os.chmod(path, 0o755 if executable else 0o644)
-
-
-def _save_function(f: ca.Function, path: Path) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        f.save(tmp)
-        _readable(Path(tmp))
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 class Exported(list):
@@ -375,16 +351,16 @@ def export_all(cfg, prm: PRMParams, out: Path, log: Callable[[str], None] = lamb
     sources["prm_params.h"] = params_header(prm, h)
     for fname, text in sources.items():
         fileio.write_text(cdir / fname, text)
-        _readable(cdir / fname)
         written.append(cdir / fname)
     for f in prm_funcs + (pam_funcs or []):
         path = out / f"{f.name()}.casadi"
-        _save_function(f, path)
+        with fileio.replacing(path) as tmp:
+            f.save(str(tmp))
         written.append(path)
     log(f"wrote C sources to {cdir} and {len(prm_funcs) + len(pam_funcs or [])} .casadi files "
         f"to {out}")
 
-    compiler = shutil.which("gcc") or shutil.which("cc")
+    compiler = find_compiler()
     if compiler is None:
         written.notes.append(
             "no C compiler (gcc/cc) found: libpanto_models.so not built; compile "

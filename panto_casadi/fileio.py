@@ -3,6 +3,7 @@ reader never sees a half-written file and a failed run never leaves one behind."
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -17,19 +18,27 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def _atomic_bytes(path: Path, data: bytes) -> None:
+@contextlib.contextmanager
+def replacing(path: Path, executable: bool = False):
+    """Yield a temporary path beside ``path`` for a writer (ours, a compiler, Function.save);
+    on success it becomes ``path`` by an atomic rename, on failure it is removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would make reports private
+        yield Path(tmp)
+        # mkstemp's 0600 would make reports private
+        os.chmod(tmp, (0o777 if executable else 0o666) & ~_UMASK)
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def _atomic_bytes(path: Path, data: bytes) -> None:
+    with replacing(path) as tmp:
+        tmp.write_bytes(data)
 
 
 def write_text(path: Path, text: str) -> None:

@@ -20,13 +20,13 @@ identification stage. It is the same compiled simulator with a dissipation facto
 from __future__ import annotations
 
 import dataclasses
-import shutil
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from .compiled import compiler
 from .config import Config, PAMConfig
 from .errors import InputError, SolverError
 from .friction import build_simulator, build_step
@@ -113,7 +113,7 @@ def simulate(model: PAM, op: OperatingPoint, delta_Fy: float, horizon: float, sa
     n_samples = int(round(horizon / sample))
     h = sample / substeps
     if jit is None:
-        jit = shutil.which("gcc") is not None or shutil.which("cc") is not None
+        jit = compiler() is not None
     sim = _simulator(model, n_samples * substeps, jit)
     u = [op.contact_force + delta_Fy, 0.0 if undamped else 1.0]
     t0 = time.perf_counter()

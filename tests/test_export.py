@@ -150,7 +150,7 @@ def test_generated_c_compiles_with_strict_flags(exported, source, tmp_path):
 
 
 def test_no_compiler_is_a_message_not_a_failure(dsa150, tmp_path, monkeypatch):
-    monkeypatch.setattr(export.shutil, "which", lambda name: None)
+    monkeypatch.setattr(export, "find_compiler", lambda: None)
     lines = []
     paths = export_all(dsa150, PRM, tmp_path, log=lines.append)
     assert not (tmp_path / "libpanto_models.so").exists()
@@ -160,7 +160,7 @@ def test_no_compiler_is_a_message_not_a_failure(dsa150, tmp_path, monkeypatch):
 
 
 def test_measured_data_config_exports_the_prm_only(dsa150, tmp_path, monkeypatch):
-    monkeypatch.setattr(export.shutil, "which", lambda name: None)  # C build tested elsewhere
+    monkeypatch.setattr(export, "find_compiler", lambda: None)  # C build tested elsewhere
     cfg = dataclasses.replace(dsa150, pam=None)
     paths = export_all(cfg, PRM, tmp_path)
     names = {p.name for p in paths}
