@@ -46,9 +46,10 @@ class _Panto(ctypes.Structure):
 
 
 class _Loop(ctypes.Structure):
-    _fields_ = [("n", _c), ("kb", _c), ("Ub", _pd), ("nb", _c), ("BA", _pd),
-                ("BW", _pd), ("BZ", _pd), ("n_diag", _c),
-                ("off", _pi), ("Md", _pd), ("Cd", _pd), ("rayleigh", _c), ("gamma", _d),
+    _fields_ = [("n", _c), ("kb", _c), ("bs", _c), ("nb", _c),
+                ("BA", _pd), ("BAT", _pd), ("BW", _pd), ("BZ", _pd),
+                ("n_src", _c), ("FB", _pd),
+                ("rayleigh", _c), ("gamma", _d),
                 ("c1", _d), ("a0", _d), ("a1", _d), ("pq", _pd),
                 ("u", _pd),
                 ("nd", _c), ("mw", _pi), ("cw", _pi), ("f", _pd), ("c", _pd), ("k", _pd),
@@ -57,6 +58,7 @@ class _Loop(ctypes.Structure):
                 ("S", _pi), ("nS", _pi),
                 ("P", _c), ("kc", _d), ("dt", _d), ("elem", _pi), ("dofs", _pi), ("N", _pd),
                 ("gap0", _pd), ("cur", _pi), ("G4", _pd), ("G_lo", _pi), ("G_hi", _pi),
+                ("HE", _pd), ("DE", _pd),
                 ("F", _pd),
                 ("panto", ctypes.POINTER(_Panto)),
                 ("n_sup", _c), ("sup", _pi), ("force", _pd), ("panhead", _pd), ("wire", _pd),
@@ -76,6 +78,10 @@ def _loop_library():
     lib = ctypes.CDLL(str(cached_library(_SOURCE.read_text(), "interaction_loop", _FLAGS)))
     lib.cat_run.argtypes = [ctypes.POINTER(_Loop), _c, _c]
     lib.cat_run.restype = ctypes.c_int
+    lib.cat_solve.argtypes = [ctypes.POINTER(_Loop), _pd]
+    lib.cat_solve.restype = ctypes.c_int
+    lib.cat_column.argtypes = [ctypes.POINTER(_Loop), _pd, _c, _pi, _pi]
+    lib.cat_column.restype = ctypes.c_int
     return lib
 
 
@@ -97,32 +103,47 @@ def _check(f) -> None:
                          "dense, x_next the size of x")
 
 
-def _blocks(band: np.ndarray, kb: int):
-    """The upper band Cholesky factor U (LAPACK storage (kb+1, n)) as kb x kb blocks: U is
-    block upper bidiagonal with diagonal blocks D_I (upper triangular) and super-diagonal
-    blocks E_I = U[block I-1, block I]; n is padded to nb kb with an identity. Returns nb and,
-    per block, A = D_I^-T, W = A E_I^T (forward sweep), Z = A^T E_{I+1} (back sweep)."""
+BLOCK_MAX = 32  # widest block the C loop holds (NVMAX 8-wide vectors): half-bandwidth <= 32
+
+
+def block_size(kb: int) -> int | None:
+    """The C solve's block size for half-bandwidth kb: the smallest multiple of 8 >= kb (None
+    when the band is wider than the blocks the loop holds)."""
+    bs = 8 * max(1, -(-kb // 8))
+    return bs if bs <= BLOCK_MAX else None
+
+
+def _blocks(band: np.ndarray, kb: int, bs: int):
+    """The upper band Cholesky factor U (LAPACK storage (kb+1, n)) by blocks of bs >= kb DOFs:
+    U is block upper bidiagonal with diagonal blocks D_I (upper triangular) and super-diagonal
+    blocks E_I = U[block I-1, block I]; n is padded to nb bs with an identity. Returns nb and,
+    per block, A = D_I^-T and A^T by columns (nb, bs, bs), and the kb columns that can be
+    nonzero of W = A E_I^T (the last kb: the forward sweep) and Z = A^T E_{I+1} (the first kb:
+    the back sweep), (nb, kb, bs), in the layout interaction_loop.c reads."""
     n = band.shape[1]
-    nb = -(-n // kb)
-    full = np.zeros((kb + 1, nb * kb))
+    nb = -(-n // bs)
+    full = np.zeros((kb + 1, nb * bs))
     full[:, :n] = band
     full[kb, n:] = 1.0
-    a = np.arange(kb)
+    a = np.arange(bs)
     J = np.arange(nb)[:, None, None]
-    cols = J * kb + a[None, None, :]
+    cols = J * bs + a[None, None, :]
 
     def U(rows):
         d = rows - cols  # U[i, j] sits at full[kb + i - j, j] for 0 <= j - i <= kb
         ok = (d <= 0) & (d >= -kb) & (rows >= 0)
         return np.where(ok, full[np.clip(kb + d, 0, kb), np.broadcast_to(cols, d.shape)], 0.0)
 
-    D = U(J * kb + a[None, :, None])
-    E = U((J - 1) * kb + a[None, :, None])
+    D = U(J * bs + a[None, :, None])
+    E = U((J - 1) * bs + a[None, :, None])
     A = np.transpose(np.linalg.inv(D), (0, 2, 1))
     W = A @ np.transpose(E, (0, 2, 1))
     Z = np.zeros_like(A)
     Z[:-1] = np.transpose(A[:-1], (0, 2, 1)) @ E[1:]
-    return nb, A, W, Z
+    assert not W[:, :, : bs - kb].any() and not Z[:, :, kb:].any()
+    by_columns = (0, 2, 1)
+    return (nb, np.transpose(A, by_columns), A, np.transpose(W, by_columns)[:, bs - kb:],
+            np.transpose(Z, by_columns)[:, :kb])
 
 
 def _is_rayleigh(M, C, K, alpha: float, beta: float) -> bool:
@@ -133,21 +154,24 @@ def _is_rayleigh(M, C, K, alpha: float, beta: float) -> bool:
     return bool(scale > 0 and (abs(R).max() <= 1e-12 * scale) and (M != M.T).nnz == 0)
 
 
-def _diagonals(M, C, upper: bool = False):
-    """Offsets o with a nonzero of M or C on diagonal o (o >= 0 only with ``upper``), and both
-    matrices by those diagonals: X[d, r] = X[r, r + o_d] (zero outside the matrix)."""
-    n = M.shape[0]
-    m, c = M.tocoo(), C.tocoo()
-    if upper:  # the Rayleigh step: M alone
-        m = sp.triu(M).tocoo()
-        c = sp.coo_matrix(M.shape)
-    off = np.union1d(m.col - m.row, c.col - c.row)
+def _history_blocks(M, C, rayleigh: bool, A: np.ndarray, kb: int):
+    """The forward sweep's first term A_I b_I with the history product b = M p + C q folded
+    in: per block I and source (p, or p + c1 q when ``rayleigh`` and the product is M's alone;
+    then q), the columns of A_I X_I, X_I the matrix's rows of block I and its columns I bs - kb
+    .. I bs + bs + kb - 1 (zero outside the matrix; the band holds every nonzero of M and C).
+    ``A`` (nb, bs, bs) the blocks' A_I. Returns (nb, n_src, bs + 2 kb, bs)."""
+    nb, bs = A.shape[0], A.shape[1]
+    wd = bs + 2 * kb
     out = []
-    for a in (m, c):
-        X = np.zeros((len(off), n))
-        X[np.searchsorted(off, a.col - a.row), a.row] = a.data
-        out.append(X)
-    return off, out[0], out[1]
+    for mat in [M] if rayleigh else [M, C]:
+        m = sp.coo_matrix(mat)
+        if m.nnz and np.abs(m.col - m.row).max() > kb:
+            raise ValueError("the mass or damping matrix is wider than K_eff's band")
+        X = np.zeros((nb, bs, wd))
+        I, a = np.divmod(m.row, bs)
+        np.add.at(X, (I, a, m.col - I * bs + kb), m.data)
+        out.append(np.transpose(A @ X, (0, 2, 1)))
+    return np.stack(out, axis=1)
 
 
 def _nonzero_ranges(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -162,6 +186,53 @@ def _nonzero_ranges(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _ptr(a: np.ndarray, kind):
     return a.ctypes.data_as(kind)
+
+
+def _solve_fields(L: _Loop, factor, arr) -> tuple[int, int, np.ndarray]:
+    """Fill the solve's fields of ``L`` from a :class:`~.newmark.BandedCholesky` (``arr`` keeps
+    each array alive and contiguous); returns the number of blocks, the block size and the
+    blocks' A_I (nb, bs, bs)."""
+    kb = factor.bandwidth
+    bs = block_size(kb)
+    if bs is None:
+        raise SolverError(f"compiled interaction loop: half-bandwidth {kb} is wider than the "
+                          f"{BLOCK_MAX} its blocks hold")
+    nb, BA, BAT, BW, BZ = _blocks(factor._factor, kb, bs)
+    L.n, L.kb, L.bs, L.nb = factor.n, kb, bs, nb
+    L.BA, L.BAT, L.BW, L.BZ = (_ptr(arr(B), _pd) for B in (BA, BAT, BW, BZ))
+    return nb, bs, BAT
+
+
+class BlockSolve:
+    """The C loop's solve with a :class:`~.newmark.BandedCholesky` factor alone, for tests:
+    ``solve(b)`` is K^-1 b, ``column(j)`` K^-1 e_j with the nonzero range the loop uses."""
+
+    def __init__(self, factor):
+        self._keep: list = []
+
+        def arr(a, dtype=np.float64):
+            a = np.ascontiguousarray(a, dtype=dtype)
+            self._keep.append(a)
+            return a
+
+        self._L = _Loop()
+        self.nb, self.bs, _ = _solve_fields(self._L, factor, arr)
+        self.n = factor.n
+        self._lib = _loop_library()
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x = np.zeros(self.nb * self.bs)
+        x[: self.n] = b
+        assert self._lib.cat_solve(ctypes.byref(self._L), _ptr(x, _pd)) == 0
+        return x[: self.n]
+
+    def column(self, j: int) -> tuple[np.ndarray, int, int]:
+        x = np.zeros(self.nb * self.bs)
+        lo, hi = _c(), _c()
+        assert self._lib.cat_column(ctypes.byref(self._L), _ptr(x, _pd), j, ctypes.byref(lo),
+                                    ctypes.byref(hi)) == 0
+        assert not x[self.n:].any()  # the padding stays zero
+        return x[: self.n], lo.value, hi.value
 
 
 class CompiledLoop:
@@ -187,16 +258,14 @@ class CompiledLoop:
             keep.append(a)
             return a
 
-        band = nm.factor._factor                     # LAPACK upper band storage (kb+1, n)
-        Ub = arr(band.T.copy())                     # a copy: the factor may be Fortran-ordered
-        Ub[:, -1] = 1.0 / band[-1]                   # the diagonal slot holds 1 / U[j, j]
         damping = stepper.model.cfg.damping
         rayleigh = _is_rayleigh(nm.M, nm.C, nm.K, damping.alpha, damping.beta)
-        off, Md, Cd = _diagonals(nm.M, nm.C, upper=rayleigh)
         self.pq = arr(nm._pq.copy())
-        kb = nm.factor.bandwidth
-        nb, BA, BW, BZ = _blocks(band, kb)
-        self.u = arr(np.zeros(nb * kb))              # the C loop's new displacements, padded
+        L = _Loop()
+        nb, bs, A = _solve_fields(L, nm.factor, arr)
+        FB = _history_blocks(nm.M, nm.C, rayleigh, A, L.kb)
+        L.n_src, L.FB = FB.shape[1], _ptr(arr(FB), _pd)
+        self.u = arr(np.zeros(nb * bs))              # the C loop's new displacements, padded
         self.u[:n] = nm.u
         self._n = n
         self.S = arr(np.zeros(d.A.shape[0] + 1), np.int64)
@@ -221,13 +290,6 @@ class CompiledLoop:
             pantos[i] = _Panto(fn, sa, sr, si, sw, t.function.nnz_in(0),
                                _ptr(self.states[i], _pd), _ptr(par, _pd), float(t.res_tol))
         self._pantos = pantos
-        L = _Loop()
-        L.n, L.kb = n, nm.factor.bandwidth
-        L.Ub = _ptr(Ub, _pd)
-        L.nb = nb
-        L.BA, L.BW, L.BZ = (_ptr(arr(B), _pd) for B in (BA, BW, BZ))
-        L.n_diag, L.off = len(off), _ptr(arr(off, np.int64), _pi)
-        L.Md, L.Cd = _ptr(arr(Md), _pd), _ptr(arr(Cd), _pd)
         if rayleigh:
             a, b = damping.alpha, damping.beta
             L.rayleigh, L.gamma = 1, b / (1.0 + nm.a1 * b)
@@ -249,9 +311,11 @@ class CompiledLoop:
         L.dofs = _ptr(arr(dofs, np.int64), _pi)
         L.N, L.gap0 = _ptr(arr(weights), _pd), _ptr(arr(gap0), _pd)
         L.cur = _ptr(arr(-np.ones(P), np.int64), _pi)
-        L.G4 = _ptr(arr(np.zeros((P, 4, n))), _pd)
+        L.G4 = _ptr(arr(np.zeros((P, 4, nb * bs))), _pd)
         L.G_lo = _ptr(arr(np.zeros(4 * P), np.int64), _pi)
         L.G_hi = _ptr(arr(np.zeros(4 * P), np.int64), _pi)
+        L.HE = _ptr(arr(np.zeros((P, L.nd, 4))), _pd)
+        L.DE = _ptr(arr(np.zeros((P, L.nd, 4))), _pd)
         L.F = _ptr(self.F, _pd)
         L.panto = pantos
         L.n_sup, L.sup = len(support_dofs), _ptr(arr(support_dofs, np.int64), _pi)
@@ -267,6 +331,8 @@ class CompiledLoop:
         status = self._run(ctypes.byref(self._L), k_begin, k_end)
         if status == 2:  # pragma: no cover - malloc of a few hundred kB failed
             raise MemoryError("compiled interaction loop: out of memory")
+        if status == 3:  # pragma: no cover - the constructor checks the band
+            raise SolverError("compiled interaction loop: band wider than its blocks")
         if status == 1:
             L = self._L
             name = self.trials[L.err_panto].function.name()

@@ -6,15 +6,14 @@
  * history, the displacement, the slack set, the pantographs' states), so consecutive calls
  * continue one run and the caller can report progress between them. Per step:
  *
- *   1. b = M p + C q                      the Newmark history (by diagonals: vectorizes)
- *      u0 = K_eff^-1 b                     banded Cholesky, K_eff = U^T U, forward + back sweep
- *      With Rayleigh damping C = alpha M + beta K (the catenary's) the step needs M alone:
- *      K_eff = (1 + a1 beta) K + (a0 + a1 alpha) M gives K in terms of K_eff and M, so
- *      u0 = K_eff^-1 M (p + c1 q) + gamma q, gamma = beta / (1 + a1 beta),
- *      c1 = alpha - gamma (a0 + a1 alpha): one symmetric product (upper diagonals) instead of
- *      two full ones, a third of the memory traffic of this step.
+ *   1. u0 = K_eff^-1 b, b = M p + C q      the Newmark history and the base solve, in one pass
+ *      of blocks (below). With Rayleigh damping C = alpha M + beta K (the catenary's) the step
+ *      needs M alone: K_eff = (1 + a1 beta) K + (a0 + a1 alpha) M gives K in terms of K_eff and
+ *      M, so u0 = K_eff^-1 M (p + c1 q) + gamma q, gamma = beta / (1 + a1 beta),
+ *      c1 = alpha - gamma (a0 + a1 alpha): one product by M instead of two.
  *   2. per contact point i: when it enters a new element, G4_i = K_eff^-1 on the element's four
- *      DOFs (4 solves); then the wire at i is w_i = wc0_i + sum_l F_l g_il (+ slack terms),
+ *      DOFs (4 solves), and the columns the droppers need of it and of (K_eff^-1 B)^T are
+ *      gathered; then the wire at i is w_i = wc0_i + sum_l F_l g_il (+ slack terms),
  *      with g_il = N_i^T G4_l N_l, and the droppers' elongations respond by h_l = B^T G4_l N_l
  *   3. the dropper active set: for a trial slack set S the correction tensions are
  *      T_S = T0 + sum_l F_l T1_l from (I - k_S A_SS) [T0 T1_1 ..] = [f0_S + k_S d0_S, k_S h_S];
@@ -24,21 +23,36 @@
  *      for P = 1); S is updated to the droppers
  *      whose elongation is below their slack threshold until it repeats (at most max_iter)
  *   4. u1 = u0 + sum_l F_l G4_l N_l + sum_S T_j D_j,  p <- 4 a0 u1 - p - 2 a1 q,
- *      q <- 2 a1 u1 - q; each pantograph keeps the state of its last trial (at its final F)
+ *      q <- 2 a1 u1 - q (and p + c1 q for the next step's product, in the same pass); each
+ *      pantograph keeps the state of its last trial (at its final F)
+ *
+ * The solve. K_eff = U^T U (banded Cholesky, half-bandwidth kb) is taken by blocks of bs DOFs,
+ * bs a multiple of 8 with bs >= kb (n padded to nb bs with an identity): U is then block upper
+ * bidiagonal with diagonal blocks D_I and super-diagonal blocks E_I, and with A_I = D_I^-T the
+ * forward sweep is y_I = A_I b_I - W_I y_{I-1}, W_I = A_I E_I^T, the back sweep
+ * x_I = A_I^T y_I - Z_I x_{I+1}, Z_I = A_I^T E_{I+1}. W_I reads only the last kb entries of
+ * y_{I-1} and Z_I the first kb of x_{I+1}: the recursion from block to block is kb
+ * multiply-adds of 8-wide vectors (the latency of a few operations per bs DOFs, where a
+ * scalar sweep chains two per DOF), and everything else in a block (its share of the product
+ * b, A_I b_I) does not wait for the previous block, so the processor overlaps it with the
+ * recursion. Blocks are 8-wide vectors of GCC's vector extension; on x86-64 Linux the loop is
+ * built three times (x86-64-v4: AVX-512, v3: AVX2 and FMA, baseline SSE2) and the loader picks
+ * the one this processor runs (target_clones), so the cached library moves between machines.
+ * The three differ in round-off only (v3/v4 contract a*b+c into fused multiply-adds).
  *
  * A pantograph is a CasADi-generated function (x, F, p) -> (x_next, z, res) called through its
  * pointer: x its state at the start of the step, F the contact force at the end of the step
  * [N], p its constant parameters; z the panhead displacement at the end [m, up], res a
  * convergence residual (0 for the closed-form steps) that must stay <= res_tol.
  *
- * K_eff^-1 of a point load decays by about e^-20 per node (the mass term 4/dt^2 M dominates
- * K_eff), so the columns G4 and D are zero beyond a few dozen nodes except for subnormal
- * numbers, whose arithmetic is some hundred times slower: the loop runs with subnormals
- * flushed to zero (x86 MXCSR FTZ/DAZ, restored on return; a change below 2.2e-308 in any
- * value) and loops over each column's nonzero range only (exactly the same sums then).
+ * K_eff^-1 of a point load decays along the line (the mass term 4/dt^2 M dominates K_eff), so
+ * the columns G4 and D are zero beyond some distance except for subnormal numbers, whose
+ * arithmetic is some hundred times slower: the loop runs with subnormals flushed to zero (x86
+ * MXCSR FTZ/DAZ, restored on return; a change below 2.2e-308 in any value) and loops over each
+ * column's nonzero range only (exactly the same sums then).
  *
  * Return value of cat_run: 0 done, 1 a pantograph's step failed (err_* fields say where),
- * 2 out of memory.
+ * 2 out of memory, 3 a band wider than the blocks hold (kb > bs or bs > 8 NVMAX).
  */
 
 #include <math.h>
@@ -48,6 +62,20 @@
 #include <xmmintrin.h>
 #define HAVE_MXCSR 1
 #endif
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#else
+#define CLONES
+#endif
+#pragma GCC diagnostic ignored "-Wpsabi"
+
+#define AI static inline __attribute__((always_inline))
+#define VL 8                      /* doubles per vector */
+#define NVMAX 4                   /* vectors per block: bs <= 32 */
+typedef double v8 __attribute__((vector_size(VL * sizeof(double))));
+
+AI v8 ld(const double *p) { v8 v; memcpy(&v, p, sizeof v); return v; }
+#define st(p, v) do { v8 st_ = (v); memcpy((p), &st_, sizeof st_); } while (0)
 
 typedef long long cint; /* casadi_int of CasADi's generated code */
 typedef int (*casadi_fn)(const double **arg, double **res, cint *iw, double *w, int mem);
@@ -62,21 +90,22 @@ typedef struct {
 } Panto;
 
 typedef struct {
-    /* catenary: K_eff = U^T U, U upper banded; row j of Ub holds U[j-kb+r, j], r = 0..kb */
-    cint n, kb;
-    const double *Ub;            /* its diagonal slot r = kb holds 1 / U[j, j] */
-    cint nb;                     /* the same factor as nb blocks of kb DOFs (n padded to nb kb):
-                                    K_eff is block tridiagonal with kb x kb blocks */
-    const double *BA, *BW, *BZ;  /* per block I: A = D_I^-T, W = A E_I^T, Z = A^T E_{I+1}
-                                    (D_I, E_I the diagonal and super-diagonal blocks of U) */
-    cint n_diag;                 /* M and C by diagonals: offset o of each, and the values */
-    const cint *off;             /* Md[d * n + r] = M[r, r + off[d]] (0 outside) */
-    const double *Md, *Cd;       /* Rayleigh: M's diagonals o >= 0 only, Cd unused */
-    cint rayleigh;
+    /* catenary: n DOFs, K_eff = U^T U with half-bandwidth kb, by nb blocks of bs DOFs */
+    cint n, kb, bs, nb;
+    const double *BA;            /* (nb, bs, bs): column c of A_I at BA[(I bs + c) bs] */
+    const double *BAT;           /* (nb, bs, bs): column c of A_I^T */
+    const double *BW;            /* (nb, kb, bs): column bs - kb + j of W_I */
+    const double *BZ;            /* (nb, kb, bs): column j of Z_I */
+    cint n_src;                  /* the forward sweep's A_I b_I, b = M p + C q, by blocks: */
+    const double *FB;            /* (nb, n_src, bs + 2 kb, bs) the columns of A_I M_I and
+                                    A_I C_I, M_I the rows of block I, columns I bs - kb ..
+                                    I bs + bs + kb - 1 (0 outside the matrix); n_src = 1: the
+                                    Rayleigh step's A_I M_I on p + c1 q */
+    cint rayleigh;               /* 1: the terms are M's, on p + c1 q; u0 += gamma q */
     double gamma, c1;
     double a0, a1;               /* 4/dt^2, 2/dt */
     double *pq;                  /* Newmark history [p; q] (2n) */
-    double *u;                   /* displacement (n) */
+    double *u;                   /* displacement (nb bs, zero beyond n) */
     /* droppers */
     cint nd;
     const cint *mw, *cw;         /* DOF of each end */
@@ -97,8 +126,9 @@ typedef struct {
     const double *N;             /* (steps + 1, P, 4) Hermite weights */
     const double *gap0;          /* (steps + 1, P) static penetration [m] */
     cint *cur;                   /* (P) element whose G4 is loaded, -1 none */
-    double *G4;                  /* (P, 4, n) K_eff^-1 columns of the element's DOFs */
+    double *G4;                  /* (P, 4, nb bs) K_eff^-1 columns of the element's DOFs */
     cint *G_lo, *G_hi;           /* (P, 4) nonzero range of each */
+    double *HE, *DE;             /* (P, nd, 4): G4[a][mw_j] - G4[a][cw_j] and DT[j, dof_a] */
     double *F;                   /* (P) contact forces of the last step [N] */
     Panto *panto;                /* (P) */
     /* records, row k for step k */
@@ -113,116 +143,187 @@ typedef struct {
     double err_res, err_F;
 } Loop;
 
-/* x <- K_eff^-1 x, starting the forward sweep at `first` (x is zero before it). */
-static void band_solve(const Loop *L, double *x, cint first)
-{
-    const cint n = L->n, kb = L->kb;
-    for (cint j = first; j < n; ++j) {          /* U^T y = b */
-        const double *col = L->Ub + j * (kb + 1);
-        double s = x[j];
-        cint r0 = kb - j > 0 ? kb - j : 0;
-        for (cint r = r0; r < kb; ++r) s -= col[r] * x[j - kb + r];
-        x[j] = s * col[kb];
-    }
-    for (cint j = n - 1; j >= 0; --j) {         /* U x = y, column by column */
-        const double *col = L->Ub + j * (kb + 1);
-        double xj = x[j] * col[kb];
-        x[j] = xj;
-        cint r0 = kb - j > 0 ? kb - j : 0;
-        for (cint r = r0; r < kb; ++r) x[j - kb + r] -= col[r] * xj;
-    }
-}
+/* The sweeps take NV, the vectors per block, as a constant 1 (the blocks of a catenary's
+ * band, kb <= 8: everything unrolls and the recursion stays in registers) or 0 (read from
+ * L->bs at run time, any bs <= 8 NVMAX). */
+#define NVS(NV) ((NV) ? (NV) : (int)(L->bs / VL))
 
-/* Sum of w[c] x[c], c < b, added pairwise: for a constant b the tree has depth log2(b), where
- * a running sum would chain b additions, and the solve below is latency-bound. */
-static inline __attribute__((always_inline)) double dot_tree(const double *w, const double *x,
-                                                              const int b)
+/* The recursion's kb multiply-adds, t - sum_j C_j prev_j, C_j the columns (bs each) at C:
+ * in two interleaved sums (even and odd j), which halves the chain of dependent operations. */
+AI void recur(v8 *t, const double *C, const double *prev, cint kb, int nv)
 {
-    double t[16];
-    for (int c = 0; c < b; ++c) t[c] = w[c] * x[c];
-    for (int m = b; m > 1; m = (m + 1) / 2) {
-        for (int i = 0; i < m / 2; ++i) t[i] = t[2 * i] + t[2 * i + 1];
-        if (m % 2) t[m / 2] = t[m - 1];
-    }
-    return t[0];
-}
-
-/* x <- K_eff^-1 x by blocks (x of length nb kb): forward y_I = A_I x_I - W_I y_{I-1}, back
- * x_I = A_I^T y_I - Z_I x_{I+1}. Each block depends on its neighbour only through one small
- * matrix-vector product, so a step of the recursion costs the latency of a few operations per
- * kb DOFs instead of two per DOF in the scalar sweeps (band_solve: the same solution to
- * round-off). */
-static inline __attribute__((always_inline)) void block_solve_b(const Loop *L, double *x,
-                                                                 const int b)
-{
-    const cint nb = L->nb;
-    double t[16], at[16];
-    for (cint I = 0; I < nb; ++I) {
-        const double *A = L->BA + I * b * b, *W = L->BW + I * b * b;
-        double *xi = x + I * b;
-        for (int a = 0; a < b; ++a) t[a] = dot_tree(A + a * b, xi, b);
-        if (I > 0)
-            for (int a = 0; a < b; ++a) t[a] -= dot_tree(W + a * b, xi - b, b);
-        for (int a = 0; a < b; ++a) xi[a] = t[a];
-    }
-    for (cint I = nb - 1; I >= 0; --I) {
-        const double *A = L->BA + I * b * b, *Z = L->BZ + I * b * b;
-        double *xi = x + I * b;
-        for (int a = 0; a < b; ++a) {
-            for (int c = 0; c < b; ++c) at[c] = A[c * b + a];
-            t[a] = dot_tree(at, xi, b);
+    v8 o[NVMAX];
+    for (int s = 0; s < nv; ++s) o[s] = (v8){0};
+    for (cint j = 0; j + 1 < kb; j += 2)
+        for (int s = 0; s < nv; ++s) {
+            t[s] -= ld(C + j * VL * nv + s * VL) * prev[j];
+            o[s] += ld(C + (j + 1) * VL * nv + s * VL) * prev[j + 1];
         }
-        if (I < nb - 1)
-            for (int a = 0; a < b; ++a) t[a] -= dot_tree(Z + a * b, xi + b, b);
-        for (int a = 0; a < b; ++a) xi[a] = t[a];
+    if (kb & 1)
+        for (int s = 0; s < nv; ++s) t[s] -= ld(C + (kb - 1) * VL * nv + s * VL) * prev[kb - 1];
+    for (int s = 0; s < nv; ++s) t[s] -= o[s];
+}
+
+typedef long long v8i __attribute__((vector_size(VL * sizeof(long long))));
+/* The same for one vector per block with the previous block in a register: prev_j is its
+ * lane first + j, broadcast by a permutation (a store and reloads would wait for the store). */
+AI v8 recur1(v8 t, const double *C, v8 pv, cint first, cint kb)
+{
+    v8 o = (v8){0};
+    const v8i one = (v8i){1, 1, 1, 1, 1, 1, 1, 1};
+    v8i ia = one * first, ib = ia + one;
+    for (cint j = 0; j + 1 < kb; j += 2) {
+        t -= ld(C + j * VL) * __builtin_shuffle(pv, ia);
+        o += ld(C + (j + 1) * VL) * __builtin_shuffle(pv, ib);
+        ia += 2 * one;
+        ib += 2 * one;
+    }
+    if (kb & 1) t -= ld(C + (kb - 1) * VL) * __builtin_shuffle(pv, ia);
+    return t - o;
+}
+
+/* t = sum_c Ab_c x[c], c < m (Ab the columns, bs each), in four interleaved sums */
+AI void block_mv(v8 *t, const double *Ab, const double *x, cint m, int nv)
+{
+    const int bs = VL * nv;
+    v8 acc[4][NVMAX];
+    for (int q = 0; q < 4; ++q) for (int s = 0; s < nv; ++s) acc[q][s] = (v8){0};
+    for (cint c = 0; c < m; ++c)
+        for (int s = 0; s < nv; ++s) acc[c & 3][s] += ld(Ab + c * bs + s * VL) * x[c];
+    for (int s = 0; s < nv; ++s) t[s] = (acc[0][s] + acc[1][s]) + (acc[2][s] + acc[3][s]);
+}
+
+/* One block of a sweep: t - C prev, stored to x and kept as the next block's prev. */
+AI void advance(v8 *t, const double *C, double *prev, v8 *pv, cint first, cint kb, double *x,
+                int nv, const int NV)
+{
+    if (NV == 1) {
+        t[0] = recur1(t[0], C, *pv, first, kb);
+        *pv = t[0];
+    } else {
+        recur(t, C, prev + first, kb, nv);
+        for (int s = 0; s < nv; ++s) st(prev + s * VL, t[s]);
+    }
+    for (int s = 0; s < nv; ++s) st(x + s * VL, t[s]);
+}
+
+/* Forward sweep y = U^-T b in place of x. fused: A_I b_I is the history product's, by the
+ * columns of FB on the padded vectors src0 (p, or p + c1 q) and src1 (q) (read only: no
+ * store waits to be read back); else b is x on entry. */
+AI void fwd(const Loop *L, double *x, const double *src0, const double *src1, const int NV,
+            const int fused)
+{
+    const cint nb = L->nb, kb = L->kb, ns = L->n_src;
+    const int nv = NVS(NV), bs = VL * nv;
+    const cint wd = bs + 2 * kb;               /* the window of columns of a block row */
+    double prev[VL * NVMAX] = {0};
+    v8 pv = (v8){0};
+    for (cint I = 0; I < nb; ++I) {
+        v8 t[NVMAX];
+        if (fused) {
+            v8 u[NVMAX];
+            const double *Fb = L->FB + I * ns * wd * bs;
+            block_mv(t, Fb, src0 + I * bs - kb, wd, nv);
+            if (ns > 1) {
+                block_mv(u, Fb + wd * bs, src1 + I * bs - kb, wd, nv);
+                for (int s = 0; s < nv; ++s) t[s] += u[s];
+            }
+        } else {
+            block_mv(t, L->BA + I * bs * bs, x + I * bs, bs, nv);
+        }
+        advance(t, L->BW + I * kb * bs, prev, &pv, bs - kb, kb, x + I * bs, nv, NV);
     }
 }
 
-static void block_solve(const Loop *L, double *x)
+/* Back sweep x = U^-1 y in place; with g, x + gamma g is stored (the recursion carries x). */
+AI void bwd(const Loop *L, double *x, const double *g, double gamma, const int NV)
 {
-    switch (L->kb) {   /* a constant block size lets the compiler unroll the small products */
-    case 1: block_solve_b(L, x, 1); break;
-    case 2: block_solve_b(L, x, 2); break;
-    case 3: block_solve_b(L, x, 3); break;
-    case 4: block_solve_b(L, x, 4); break;
-    case 5: block_solve_b(L, x, 5); break;
-    case 6: block_solve_b(L, x, 6); break;
-    case 7: block_solve_b(L, x, 7); break;
-    case 8: block_solve_b(L, x, 8); break;
-    default: band_solve(L, x, 0);   /* wider bands (kb > 16 would not fit t[]) */
+    const cint nb = L->nb, kb = L->kb;
+    const int nv = NVS(NV), bs = VL * nv;
+    double prev[VL * NVMAX] = {0}, xg[VL * NVMAX];
+    v8 pv = (v8){0};
+    for (cint I = nb - 1; I >= 0; --I) {
+        v8 t[NVMAX];
+        block_mv(t, L->BAT + I * bs * bs, x + I * bs, bs, nv);
+        advance(t, L->BZ + I * kb * bs, prev, &pv, 0, kb, g ? xg : x + I * bs, nv, NV);
+        if (g)
+            for (int s = 0; s < nv; ++s)
+                st(x + I * bs + s * VL, t[s] + gamma * ld(g + I * bs + s * VL));
     }
+}
+
+static int all_zero(const double *v, cint m)
+{
+    for (cint j = 0; j < m; ++j) if (v[j] != 0.0) return 0;
+    return 1;
 }
 
 /* e_first <- K_eff^-1 e_first for the unit vector e_first (x zero on entry but x[first] = 1),
- * visiting only where the result is nonzero: the forward sweep stops after kb exact zeros (all
- * later entries are then zero), the back sweep starts at the last nonzero and stops after kb
- * exact zeros below `first` (all earlier ones are then zero: subnormals are flushed). The
- * nonzero range is [*lo, *hi). The same numbers as band_solve(L, x, first). */
-static void unit_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi)
+ * visiting only the blocks where the result is nonzero: the forward sweep stops at the first
+ * block after first's whose last kb entries (all the next block reads) are exact zeros (all
+ * later blocks are then zero), the back sweep at the first block before first's whose first
+ * kb entries are zeros (all earlier ones are then zero: subnormals are flushed). The nonzero
+ * range is [*lo, *hi). The same numbers as the full sweeps (fwd unfused, then bwd). */
+AI void unit_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi, const int NV)
 {
-    const cint n = L->n, kb = L->kb;
-    cint j = first, zeros = 0;
-    for (; j < n && zeros < kb; ++j) {
-        const double *col = L->Ub + j * (kb + 1);
-        double s = x[j];
-        cint r0 = kb - j > 0 ? kb - j : 0;
-        for (cint r = r0; r < kb; ++r) s -= col[r] * x[j - kb + r];
-        x[j] = s * col[kb];
-        zeros = x[j] == 0.0 ? zeros + 1 : 0;
+    const cint nb = L->nb, kb = L->kb;
+    const int nv = NVS(NV), bs = VL * nv;
+    const cint I0 = first / bs;
+    double prev[VL * NVMAX] = {0};
+    v8 pv = (v8){0};
+    cint I, top = nb - 1;
+    for (I = I0; I < nb; ++I) {
+        v8 t[NVMAX];
+        if (I == I0) block_mv(t, L->BA + I * bs * bs, x + I * bs, bs, nv);
+        else for (int s = 0; s < nv; ++s) t[s] = (v8){0};
+        advance(t, L->BW + I * kb * bs, prev, &pv, bs - kb, kb, x + I * bs, nv, NV);
+        if (I > I0 && all_zero(x + I * bs + bs - kb, kb)) { top = I; break; }
     }
-    cint top = j - zeros;              /* entries from top on are zero */
-    *hi = top;
-    zeros = 0;
-    for (j = top - 1; j >= 0; --j) {
-        const double *col = L->Ub + j * (kb + 1);
-        double xj = x[j] * col[kb];
-        x[j] = xj;
-        cint r0 = kb - j > 0 ? kb - j : 0;
-        for (cint r = r0; r < kb; ++r) x[j - kb + r] -= col[r] * xj;
-        zeros = (xj == 0.0 && j < first) ? zeros + 1 : 0;
-        if (zeros == kb) break;
+    *hi = (top + 1) * bs;
+    memset(prev, 0, sizeof prev);
+    pv = (v8){0};
+    for (I = top; I >= 0; --I) {
+        v8 t[NVMAX];
+        if (I >= I0) block_mv(t, L->BAT + I * bs * bs, x + I * bs, bs, nv);
+        else for (int s = 0; s < nv; ++s) t[s] = (v8){0};
+        advance(t, L->BZ + I * kb * bs, prev, &pv, 0, kb, x + I * bs, nv, NV);
+        if (I < I0 && all_zero(x + I * bs, kb)) break;
     }
-    *lo = j < 0 ? 0 : j + kb;
+    *lo = (I < 0 ? 0 : I) * bs;
+}
+
+/* The sweeps for blocks of more than one vector (bands wider than 8), compiled once for the
+ * baseline processor (only the one-vector blocks of the catenaries' bands are built per
+ * processor: this keeps the library's compile time down). */
+static __attribute__((noinline)) void solve_any(const Loop *L, double *x, const double *src0,
+                                                const double *src1, const double *g,
+                                                double gamma, int fused)
+{
+    if (fused) fwd(L, x, src0, src1, 0, 1); else fwd(L, x, 0, 0, 0, 0);
+    bwd(L, x, g, gamma, 0);
+}
+
+static __attribute__((noinline)) void unit_any(const Loop *L, double *x, cint first, cint *lo,
+                                               cint *hi)
+{
+    unit_solve(L, x, first, lo, hi, 0);
+}
+
+AI void base_solve(const Loop *L, double *x, const double *src0, const double *src1,
+                   const double *g, double gamma, int fused)
+{
+    if (L->bs == VL) {
+        if (fused) fwd(L, x, src0, src1, 1, 1); else fwd(L, x, 0, 0, 1, 0);
+        bwd(L, x, g, gamma, 1);
+    } else {
+        solve_any(L, x, src0, src1, g, gamma, fused);
+    }
+}
+
+AI void column_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi)
+{
+    if (L->bs == VL) unit_solve(L, x, first, lo, hi, 1);
+    else unit_any(L, x, first, lo, hi);
 }
 
 /* Solve the m x m system Mx X = R for nr right-hand sides (columns of R, leading dim m),
@@ -256,12 +357,33 @@ static void dense_solve(double *Mx, double *R, cint m, cint nr)
         }
 }
 
-/* y[r] += a[r] x[r], r < m (restrict: the loop vectorizes) */
-static void sym_diag(double *restrict y, const double *restrict a, const double *restrict x,
-                     cint m, int unused)
+static int bad_blocks(const Loop *L)
 {
-    (void)unused;
-    for (cint r = 0; r < m; ++r) y[r] += a[r] * x[r];
+    return L->bs % VL || L->bs < VL || L->bs > VL * NVMAX || L->kb > L->bs;
+}
+
+/* x <- K_eff^-1 x (x of length nb bs, zero beyond n): the loop's solve alone, for tests. */
+CLONES int cat_solve(const Loop *L, double *x)
+{
+    if (bad_blocks(L)) return 3;
+    base_solve(L, x, 0, 0, 0, 0.0, 0);
+    return 0;
+}
+
+/* x <- K_eff^-1 e_first (x zero on entry) and its nonzero range: the loop's column solve. */
+CLONES int cat_column(const Loop *L, double *x, cint first, cint *lo, cint *hi)
+{
+    if (bad_blocks(L)) return 3;
+#ifdef HAVE_MXCSR
+    unsigned int csr = _mm_getcsr();
+    _mm_setcsr(csr | 0x8040);
+#endif
+    x[first] = 1.0;
+    column_solve(L, x, first, lo, hi);
+#ifdef HAVE_MXCSR
+    _mm_setcsr(csr);
+#endif
+    return 0;
 }
 
 typedef struct {                /* one pantograph's call buffers */
@@ -319,23 +441,28 @@ static int contact(Loop *L, cint i, Call *cl, double gap0, double w0, double w1,
 #undef PSI
 }
 
-int cat_run(Loop *L, cint k_begin, cint k_end)
+CLONES int cat_run(Loop *L, cint k_begin, cint k_end)
 {
-    const cint n = L->n, nd = L->nd, P = L->P;
-    double *p = L->pq, *q = L->pq + n;
+    const cint n = L->n, nd = L->nd, P = L->P, bs = L->bs, NP = L->nb * L->bs;
+    if (bad_blocks(L)) return 3;
     int status = 0;
 #ifdef HAVE_MXCSR
     unsigned int csr = _mm_getcsr();
     _mm_setcsr(csr | 0x8040);   /* FTZ (bit 15) and DAZ (bit 6) */
 #endif
-    /* work: u0, d0, f0, thr, dlt, TS; per point h, dc (nd each), g (P x P), wc0, T1 (nd) */
+    /* work: p, q, p + c1 q padded by bs zeros each side (the product reads up to kb beyond);
+     * d0, f0, thr, dlt, TS; per point h, dc (nd each), g (P x P), wc0, T1 (nd) */
     double *u0 = L->u;               /* the step builds the new displacement in place */
-    double *wr = malloc(sizeof(double) * n);
+    double *pad = calloc(3 * (size_t)(NP + 2 * bs), sizeof(double));
     double *vec = malloc(sizeof(double) * ((size_t)nd * (6 + 3 * P) + (size_t)P * (2 * P + 5)));
     double *Mx = malloc(sizeof(double) * (size_t)nd * nd);
     cint *Snew = malloc(sizeof(cint) * (nd + 1));
     Call *calls = calloc((size_t)P, sizeof(Call));
-    if (!wr || !vec || !Mx || !Snew || !calls) { status = 2; goto done; }
+    double *p = pad + bs, *q = p + NP + 2 * bs, *wr = q + NP + 2 * bs;
+    if (!pad || !vec || !Mx || !Snew || !calls) { status = 2; goto done; }
+    memcpy(p, L->pq, sizeof(double) * n);
+    memcpy(q, L->pq + n, sizeof(double) * n);
+    for (cint r = 0; r < n; ++r) wr[r] = p[r] + L->c1 * q[r];
     double *d0 = vec, *f0 = d0 + nd, *thr = f0 + nd, *dlt = thr + nd, *TS = dlt + nd;
     double *h = TS + nd, *dc = h + nd * P, *R = dc + nd * P;   /* R: (1 + P) x nd */
     double *g = R + nd * (1 + P), *wc0 = g + P * P, *w0 = wc0 + P, *w1 = w0 + P;
@@ -352,31 +479,10 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
     }
 
     for (cint k = k_begin; k < k_end; ++k) {
-        /* 1. the base solve: no contact force, no slack correction */
-        memset(u0, 0, sizeof(double) * L->nb * L->kb);   /* the padding stays zero */
-        if (L->rayleigh) {
-            for (cint r = 0; r < n; ++r) wr[r] = p[r] + L->c1 * q[r];
-            for (cint dg = 0; dg < L->n_diag; ++dg) {
-                const cint o = L->off[dg];
-                const double *Mr = L->Md + dg * n;
-                if (o == 0) {
-                    sym_diag(u0, Mr, wr, n, 0);
-                } else {   /* M[r, r+o] on both sides of the diagonal, two vector loops */
-                    sym_diag(u0, Mr, wr + o, n - o, 0);
-                    sym_diag(u0 + o, Mr, wr, n - o, 0);
-                }
-            }
-        } else {
-            for (cint dg = 0; dg < L->n_diag; ++dg) {
-                const cint o = L->off[dg];
-                const double *Mr = L->Md + dg * n, *Cr = L->Cd + dg * n;
-                const cint r0 = o < 0 ? -o : 0, r1 = o > 0 ? n - o : n;
-                for (cint r = r0; r < r1; ++r) u0[r] += Mr[r] * p[r + o] + Cr[r] * q[r + o];
-            }
-        }
-        block_solve(L, u0);
-        if (L->rayleigh)
-            for (cint r = 0; r < n; ++r) u0[r] += L->gamma * q[r];
+        /* 1. the base solve: no contact force, no slack correction (the product and the
+         * padding's zeros are written over u0 block by block) */
+        if (L->rayleigh) base_solve(L, u0, wr, q, q, L->gamma, 1);
+        else base_solve(L, u0, p, q, 0, 0.0, 1);
         for (cint j = 0; j < nd; ++j) {
             d0[j] = u0[L->mw[j]] - u0[L->cw[j]];
             if (L->damped) {
@@ -391,15 +497,21 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
         for (cint i = 0; i < P; ++i) {
             const cint *dof = L->dofs + (k * P + i) * 4;
             const double *N = L->N + (k * P + i) * 4;
-            double *G = L->G4 + i * 4 * n;
+            double *G = L->G4 + i * 4 * NP;
+            double *HE = L->HE + i * nd * 4, *DE = L->DE + i * nd * 4;
             if (L->elem[k * P + i] != L->cur[i]) {
                 for (int a = 0; a < 4; ++a) {
-                    double *col = G + a * n;
+                    double *col = G + a * NP;
                     cint *lo = &L->G_lo[i * 4 + a], *hi = &L->G_hi[i * 4 + a];
                     if (*hi > *lo) memset(col + *lo, 0, sizeof(double) * (*hi - *lo));
                     col[dof[a]] = 1.0;
-                    unit_solve(L, col, dof[a], lo, hi);
+                    column_solve(L, col, dof[a], lo, hi);
                 }
+                for (cint j = 0; j < nd; ++j)    /* the dropper rows the steps read */
+                    for (int a = 0; a < 4; ++a) {
+                        HE[j * 4 + a] = G[a * NP + L->mw[j]] - G[a * NP + L->cw[j]];
+                        DE[j * 4 + a] = L->DT[j * n + dof[a]];
+                    }
                 L->cur[i] = L->elem[k * P + i];
             }
             double s = 0.0;
@@ -408,8 +520,8 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
             for (cint j = 0; j < nd; ++j) {
                 double hj = 0.0, dj = 0.0;
                 for (int a = 0; a < 4; ++a) {
-                    hj += N[a] * (G[a * n + L->mw[j]] - G[a * n + L->cw[j]]);
-                    dj += N[a] * L->DT[j * n + dof[a]];
+                    hj += N[a] * HE[j * 4 + a];
+                    dj += N[a] * DE[j * 4 + a];
                 }
                 h[i * nd + j] = hj;
                 dc[i * nd + j] = dj;
@@ -420,10 +532,10 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
             const double *Ni = L->N + (k * P + i) * 4;
             for (cint l = 0; l < P; ++l) {
                 const double *Nl = L->N + (k * P + l) * 4;
-                const double *G = L->G4 + l * 4 * n;
+                const double *G = L->G4 + l * 4 * NP;
                 double s = 0.0;
                 for (int a = 0; a < 4; ++a)
-                    for (int b = 0; b < 4; ++b) s += Ni[a] * G[b * n + dof[a]] * Nl[b];
+                    for (int b = 0; b < 4; ++b) s += Ni[a] * G[b * NP + dof[a]] * Nl[b];
                 g[i * P + l] = s;
             }
         }
@@ -501,25 +613,39 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
         *L->nS = m;
         if (passes > L->max_passes) L->max_passes = passes;
         /* 4. the new displacement and the Newmark update */
-        for (cint l = 0; l < P; ++l) {
+        for (cint l = 0; l < P; ++l) {      /* the four columns in one pass (zero outside) */
             const double *Nl = L->N + (k * P + l) * 4;
-            const double *G = L->G4 + l * 4 * n;
+            const double *G = L->G4 + l * 4 * NP;
+            const double c0 = Fk[l] * Nl[0], c1 = Fk[l] * Nl[1], c2 = Fk[l] * Nl[2],
+                         c3 = Fk[l] * Nl[3];
+            if (c0 == 0.0 && c1 == 0.0 && c2 == 0.0 && c3 == 0.0) continue;
+            cint lo = NP, hi = 0;
             for (int a = 0; a < 4; ++a) {
-                double c = Fk[l] * Nl[a];
-                if (c == 0.0) continue;
-                const double *col = G + a * n;
-                for (cint r = L->G_lo[l * 4 + a]; r < L->G_hi[l * 4 + a]; ++r)
-                    u0[r] += col[r] * c;
+                if (L->G_lo[l * 4 + a] < lo) lo = L->G_lo[l * 4 + a];
+                if (L->G_hi[l * 4 + a] > hi) hi = L->G_hi[l * 4 + a];
             }
+            const double *restrict g0 = G, *restrict g1 = G + NP, *restrict g2 = G + 2 * NP,
+                         *restrict g3 = G + 3 * NP;
+            double *restrict ur = u0;
+            for (cint r = lo; r < hi; ++r)
+                ur[r] = ur[r] + c0 * g0[r] + c1 * g1[r] + c2 * g2[r] + c3 * g3[r];
         }
         for (cint a = 0; a < m; ++a) {
-            const double *D = L->DT + S[a] * n;
+            const double *restrict D = L->DT + S[a] * n;
+            double *restrict ur = u0;
             double t = TS[a];
-            for (cint r = L->D_lo[S[a]]; r < L->D_hi[S[a]]; ++r) u0[r] += t * D[r];
+            for (cint r = L->D_lo[S[a]]; r < L->D_hi[S[a]]; ++r) ur[r] += t * D[r];
         }
-        for (cint r = 0; r < n; ++r) {
-            p[r] = 4.0 * L->a0 * u0[r] - p[r] - 2.0 * L->a1 * q[r];
-            q[r] = 2.0 * L->a1 * u0[r] - q[r];
+        {
+            const double a0 = 4.0 * L->a0, a1 = 2.0 * L->a1, c1 = L->c1;
+            double *restrict pr = p, *restrict qr = q, *restrict wrr = wr;
+            const double *restrict ur = u0;
+            for (cint r = 0; r < n; ++r) {
+                double pn = a0 * ur[r] - pr[r] - a1 * qr[r], qn = a1 * ur[r] - qr[r];
+                pr[r] = pn;
+                qr[r] = qn;
+                wrr[r] = pn + c1 * qn;
+            }
         }
         for (cint i = 0; i < P; ++i) {
             Panto *pa = &L->panto[i];
@@ -535,12 +661,16 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
         L->n_slack[k] = m;
     }
 done:
+    if (pad) {
+        memcpy(L->pq, p, sizeof(double) * n);
+        memcpy(L->pq + n, q, sizeof(double) * n);
+    }
     if (calls)
         for (cint i = 0; i < P; ++i) {
             free(calls[i].arg); free(calls[i].res); free(calls[i].iw); free(calls[i].w);
             free(calls[i].x_next);
         }
-    free(calls); free(Snew); free(Mx); free(vec); free(wr);
+    free(calls); free(Snew); free(Mx); free(vec); free(pad);
 #ifdef HAVE_MXCSR
     _mm_setcsr(csr);
 #endif
