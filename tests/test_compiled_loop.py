@@ -10,12 +10,15 @@ import dataclasses
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from prm_reference import TABLE2
 from test_catenary import _short_case
 
 from panto_casadi.catenary import compiled_loop
 from panto_casadi.catenary.coupling import LumpedChain
 from panto_casadi.catenary.model import build_model
+from panto_casadi.catenary.newmark import BandedCholesky
 from panto_casadi.catenary.pantographs import (
     ActuatedPRMPantograph,
     ChainPantograph,
@@ -159,3 +162,52 @@ def test_an_actuated_pantograph_keeps_the_python_loop(line):
     with pytest.raises(SolverError, match="has no compiled step"):
         simulate(case, ActuatedPRMPantograph(PRM, 120.0), 300.0, model=model, x_end=5.0,
                  compiled=True)
+
+
+def _banded_spd(n, kb, seed):
+    """A random symmetric positive definite matrix of half-bandwidth kb (diagonally dominant,
+    a mass-like diagonal far above the off-diagonal terms, as K_eff is)."""
+    rng = np.random.default_rng(seed)
+    A = sp.diags([rng.standard_normal(n - o) for o in range(1, kb + 1)],
+                 list(range(1, kb + 1)), shape=(n, n))
+    A = A + A.T
+    dominance = np.asarray(abs(A).sum(axis=1)).ravel()
+    return (A + sp.diags(dominance + 1.0 + rng.random(n))).tocsr()
+
+
+@pytest.mark.parametrize("kb", [1, 3, 5, 8, 11, 20])
+def test_the_blocked_solve_equals_a_direct_solve(kb):
+    # the C loop's solve by blocks (one vector per block for kb <= 8, several beyond) against
+    # scipy's sparse LU, for one right-hand side and for unit vectors with the nonzero range
+    n = 203  # not a multiple of the block size: the padding is exercised
+    K = _banded_spd(n, kb, kb)
+    solver = compiled_loop.BlockSolve(BandedCholesky(K))
+    assert solver.bs >= kb and solver.bs % 8 == 0
+    b = np.random.default_rng(1).standard_normal(n)
+    ref = spla.spsolve(K.tocsc(), b)
+    assert np.abs(solver.solve(b) - ref).max() <= 1e-13 * np.abs(ref).max()
+    for j in (0, 7, 100, n - 1):
+        col, lo, hi = solver.column(j)
+        e = np.zeros(n)
+        e[j] = 1.0
+        ref = spla.spsolve(K.tocsc(), e)
+        assert np.abs(col - ref).max() <= 1e-13 * np.abs(ref).max()
+        assert 0 <= lo <= j < hi and not col[:lo].any() and not col[hi:].any()
+        assert np.all(np.abs(ref[:lo]) < 1e-290) and np.all(np.abs(ref[hi:]) < 1e-290)
+
+
+def test_a_band_wider_than_the_blocks_is_refused():
+    K = _banded_spd(80, compiled_loop.BLOCK_MAX + 1, 0)
+    with pytest.raises(SolverError, match="wider than"):
+        compiled_loop.BlockSolve(BandedCholesky(K))
+
+
+def test_the_general_damping_path_equals_the_python_loop(line, monkeypatch):
+    # the loop's product M p + C q for a damping that is not Rayleigh's (the catenary's is:
+    # its C = alpha M + beta K lets the loop take M alone); forced here on the same line
+    case, model = line
+    monkeypatch.setattr(compiled_loop, "_is_rayleigh", lambda *a: False)
+    ref, cmp, _, _ = _both(case, model, lambda: LumpedChain.from_config(case.pantograph), 300.0,
+                           x_end=60.0)
+    assert ref.slack.max() > 0
+    _same(ref, cmp, 1e-6, 1e-10)

@@ -32,7 +32,8 @@ from ..errors import COMPILER_MISSING, CompilerMissing, SolverError
 from .coupling import CompiledTrial
 
 _SOURCE = Path(__file__).with_name("interaction_loop.c")
-_FLAGS = ("-O3",)
+_FLAGS = ("-O3",)  # the pantographs' generated steps
+_LOOP_FLAGS = ("-O3", "-ffp-contract=off")  # no fused multiply-adds: interaction_loop.c's header
 
 _c = ctypes.c_longlong
 _d = ctypes.c_double
@@ -75,7 +76,7 @@ def available() -> bool:
 
 @lru_cache(maxsize=1)
 def _loop_library():
-    lib = ctypes.CDLL(str(cached_library(_SOURCE.read_text(), "interaction_loop", _FLAGS)))
+    lib = ctypes.CDLL(str(cached_library(_SOURCE.read_text(), "interaction_loop", _LOOP_FLAGS)))
     lib.cat_run.argtypes = [ctypes.POINTER(_Loop), _c, _c]
     lib.cat_run.restype = ctypes.c_int
     lib.cat_solve.argtypes = [ctypes.POINTER(_Loop), _pd]

@@ -38,7 +38,10 @@
  * recursion. Blocks are 8-wide vectors of GCC's vector extension; on x86-64 Linux the loop is
  * built three times (x86-64-v4: AVX-512, v3: AVX2 and FMA, baseline SSE2) and the loader picks
  * the one this processor runs (target_clones), so the cached library moves between machines.
- * The three differ in round-off only (v3/v4 contract a*b+c into fused multiply-adds).
+ * It is compiled with -ffp-contract=off: no a*b+c becomes a fused multiply-add, so the three
+ * round alike (the vector operations are lane by lane, the sums in the order written), and a
+ * result does not depend on how a loop was split between vector and scalar code (the
+ * alignment of the arrays it got).
  *
  * A pantograph is a CasADi-generated function (x, F, p) -> (x_next, z, res) called through its
  * pointer: x its state at the start of the step, F the contact force at the end of the step
