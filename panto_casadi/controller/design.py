@@ -52,9 +52,11 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ..models.prm import F_ext_eq15, PRMParams, prm_linear, y2_static_eq15
+from ..models.chain import Chain
+from ..models.prm import PRMParams
 from ..simulation.prm_step import gauss_legendre
-from .observer import kalman_gain, transition
+from . import model as mdl
+from .observer import kalman_gain
 from .options import ActuatorOptions, DesignOptions, SensorOptions
 
 #: Contact stiffness of the design model when neither the options nor a catenary give one [N/m].
@@ -65,13 +67,16 @@ DEFAULT_CONTACT_STIFFNESS = 3000.0
 class ControllerDesign:
     """Everything the controller's C and its Python twin compute with (SI units)."""
 
-    prm: PRMParams
+    prm: PRMParams | None
+    """The two-mass PRM the controller is designed on (None for a chain of three masses,
+    :attr:`chain`)."""
     F_ref: float
     """Reference contact force = the static contact force [N]."""
     F_ext0: float
-    """Static raising force of eq. (15) on m_a [N]."""
+    """Static raising force on the frame (eq. 15 on m_a; a chain's uplift on its lowest
+    mass) [N]."""
     y2_static: float
-    """Static panhead position of eq. (15) [m]."""
+    """Static panhead position (eq. 15; a chain's q[0] at rest) [m]."""
     Ts: float
     """Sample period [s]."""
     delay_steps: int
@@ -85,9 +90,9 @@ class ControllerDesign:
     k0: float
     """Mean contact stiffness of the design model [N/m]."""
     L: np.ndarray
-    """Kalman gain on the y1 innovation, (5,) for [x; d]."""
+    """Kalman gain on the y1 innovation, (n_x + 1,) for [x; d]."""
     K: np.ndarray
-    """LQR gain, (9 + max(D, 1),) for xi = [dx, d, a, buffer, z, f_d, f_lp] (module
+    """LQR gain, (n_x + 5 + max(D, 1),) for xi = [dx, d, a, buffer, z, f_d, f_lp] (module
     docstring)."""
     u_max: float
     """Force limit [N]."""
@@ -105,6 +110,28 @@ class ControllerDesign:
     f_d. The law adds u_j = Re(G(f_j) psi_j), psi_j f_d's phasor at harmonic j."""
     P_inv: np.ndarray = None
     """1 / P on the grid (the force-error form of the harmonic law)."""
+    chain: Chain | None = None
+    """The N-mass chain the controller is designed on when it is not the PRM (a three-mass
+    fit, :mod:`.model`: the frame is the lowest mass, y1 its displacement); None: :attr:`prm`."""
+
+    @property
+    def model(self) -> mdl.Model:
+        """The design's lumped pantograph: :attr:`chain` or :attr:`prm`."""
+        return self.chain if self.chain is not None else self.prm
+
+    @property
+    def layout(self) -> mdl.Layout:
+        return mdl.layout(self.model)
+
+    @property
+    def n_x(self) -> int:
+        """Length of the model's state (4 for the PRM, 6 for a three-mass chain)."""
+        return self.layout.n_x
+
+    @property
+    def x_static(self) -> np.ndarray:
+        """The model's state at rest under F_ref."""
+        return mdl.static(self.model, self.F_ref)[0]
 
     @property
     def n_harmonics(self) -> int:
@@ -118,11 +145,11 @@ class ControllerDesign:
 
     @property
     def n_xi(self) -> int:
-        return 9 + self.n_buffer
+        return self.n_x + 5 + self.n_buffer
 
     def Phi_Gamma(self) -> tuple[np.ndarray, np.ndarray]:
-        """The estimator's (Phi, Gamma): ``prm_transition(p, Ts)``."""
-        return transition(self.prm, self.Ts)
+        """The estimator's (Phi, Gamma): ``prm_transition(p, Ts)`` (``chain_transition``)."""
+        return mdl.transition(self.model, self.Ts)
 
 
 def actuator_coefficients(lag_s: float, Ts: float) -> tuple[float, float]:
@@ -138,58 +165,64 @@ def delay_samples(delay_s: float, Ts: float) -> int:
     return int(round(delay_s / Ts))
 
 
-def coupled_prm(prm: PRMParams, k0: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi_k 4x4, Gamma_k 4x2): the friction-free PRM with a spring k0 [N/m] from the panhead
-    to the (still) wire, in deviations, inputs [force on m_a, contact-force disturbance f_d]
-    held over Ts."""
-    lin = prm_linear()(p=prm.as_vector())
-    A, B = np.asarray(lin["A"]), np.asarray(lin["B"])
-    e2 = np.zeros((1, 4))
-    e2[0, 1] = 1.0
-    Ak = A + k0 * B[:, 1:2] @ e2  # F_y - F_ref = k0 dy2 + f_d pushes m_b down (B's column 1)
-    Phi, Gam = gauss_legendre(ca.DM(Ak), ca.DM(B), Ts)
-    return np.asarray(ca.evalf(Phi)), np.asarray(ca.evalf(Gam))
+def coupled_prm(prm: mdl.Model, k0: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi_k, Gamma_k): the friction-free model (PRM 4x4, or an N-mass chain 2N x 2N) with a
+    spring k0 [N/m] from the panhead to the (still) wire, in deviations, inputs [force on the
+    frame, contact-force disturbance f_d, force up on the mass below the panhead] held over
+    Ts."""
+    A, B = mdl.continuous(prm)
+    i_head = mdl.layout(prm).i_head
+    e2 = np.zeros((1, A.shape[0]))
+    e2[0, i_head] = 1.0
+    Ak = A + k0 * B[:, 1:2] @ e2  # F_y - F_ref = k0 dy2 + f_d pushes the panhead down
+    return mdl.discretize(prm, Ak, B, Ts)
 
 
-def design_model(prm: PRMParams, k0: float, Ts: float, D: int, alpha: float, c_a: float,
+def design_model(prm: mdl.Model, k0: float, Ts: float, D: int, alpha: float, c_a: float,
                  rho_d: float, rho_f: float, beta: float, location: str = "frame"):
     """(A, B, C) of the LQR design model: xi[k+1] = A xi + B u; C's rows give F - F_ref, z,
-    f_lp and u[k-1]. State order [dx (4), d, a, buffer (max(D, 1)), z, f_d, f_lp]: the buffer
-    holds the last commands, newest first (with D = 0 only u[k-1], for the rate weight)."""
+    f_lp and u[k-1]. State order [dx (n_x: 4 for the PRM), d, a, buffer (max(D, 1)), z, f_d,
+    f_lp]: the buffer holds the last commands, newest first (with D = 0 only u[k-1], for the
+    rate weight)."""
+    lay = mdl.layout(prm)
+    nx = lay.n_x
     nb = max(D, 1)
-    n = 9 + nb
-    i_d, i_a, i_z, i_f, i_l = 4, 5, 6 + nb, 7 + nb, 8 + nb
+    n = nx + 5 + nb
+    i_d, i_a, i_b = nx, nx + 1, nx + 2
+    i_z, i_f, i_l = nx + 2 + nb, nx + 3 + nb, nx + 4 + nb
     Phi, Gam = coupled_prm(prm, k0, Ts)
-    # the actuator's force: up on m_a (frame), or up on m_b and down on m_a (panhead)
-    g_u = Gam[:, 0] if location == "frame" else -(Gam[:, 0] + Gam[:, 1])
+    # the actuator's force: up on the frame, or up on the panhead and down on the mass below
+    # it (for the PRM that mass is the frame: Gamma's columns 2 and 0 are the same)
+    g_u = Gam[:, 0] if location == "frame" else -(Gam[:, 0 if not mdl.is_chain(prm) else 2]
+                                                  + Gam[:, 1])
     A = np.zeros((n, n))
     B = np.zeros((n, 1))
     # b, the command that reaches the lag over this sample: the buffer's D-th, or u itself
     b_row, b_u = np.zeros(n), 0.0
     if D:
-        b_row[6 + D - 1] = 1.0
+        b_row[i_b + D - 1] = 1.0
     else:
         b_u = 1.0
-    # PRM with the spring; force on m_a = d, the actuator's a_mean through g_u
-    A[:4, :4] = Phi
-    A[:4, i_d] += Gam[:, 0]
-    A[:4, i_a] += c_a * g_u
-    A[:4] += np.outer(g_u, (1 - c_a) * b_row)
-    B[:4, 0] += g_u * (1 - c_a) * b_u
-    A[:4, i_f] += Gam[:, 1]
+    # the model with the spring; force on the frame = d, the actuator's a_mean through g_u
+    A[:nx, :nx] = Phi
+    A[:nx, i_d] += Gam[:, 0]
+    A[:nx, i_a] += c_a * g_u
+    A[:nx] += np.outer(g_u, (1 - c_a) * b_row)
+    B[:nx, 0] += g_u * (1 - c_a) * b_u
+    A[:nx, i_f] += Gam[:, 1]
     A[i_d, i_d] = rho_d
     A[i_a, i_a] = alpha
     A[i_a] += (1 - alpha) * b_row
     B[i_a, 0] += (1 - alpha) * b_u
-    B[6, 0] = 1.0
+    B[i_b, 0] = 1.0
     for j in range(1, nb):
-        A[6 + j, 6 + j - 1] = 1.0
+        A[i_b + j, i_b + j - 1] = 1.0
     C = np.zeros((4, n))
-    C[0, 1] = k0
+    C[0, lay.i_head] = k0
     C[0, i_f] = 1.0
     C[1, i_z] = 1.0
     C[2, i_l] = 1.0
-    C[3, 6] = 1.0
+    C[3, i_b] = 1.0
     A[i_z] += Ts * C[0]
     A[i_z, i_z] += 1.0
     A[i_f, i_f] = rho_f
@@ -226,12 +259,13 @@ def lqr(A, B, Q, R, S=None) -> np.ndarray:
     return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A + S.T).ravel()
 
 
-def design(prm: PRMParams, F_ref: float, actuator: ActuatorOptions | None = None,
+def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | None = None,
            sensor: SensorOptions | None = None, options: DesignOptions | None = None,
            contact_stiffness: float | None = None) -> ControllerDesign:
-    """The controller of ``prm`` for the static contact force ``F_ref`` [N]. The design
-    model's contact stiffness is ``options.contact_stiffness_N_per_m``, else
-    ``contact_stiffness`` (e.g. from the catenary), else DEFAULT_CONTACT_STIFFNESS."""
+    """The controller of ``prm`` (the PRM, or an identified chain of two or three masses,
+    :mod:`.model`) for the static contact force ``F_ref`` [N]. The design model's contact
+    stiffness is ``options.contact_stiffness_N_per_m``, else ``contact_stiffness`` (e.g. from
+    the catenary), else DEFAULT_CONTACT_STIFFNESS."""
     actuator, sensor = actuator or ActuatorOptions(), sensor or SensorOptions()
     options = options or DesignOptions()
     for o in (actuator, sensor, options):
@@ -253,21 +287,27 @@ def design(prm: PRMParams, F_ref: float, actuator: ActuatorOptions | None = None
                                 weight_input=o.harmonic_inner_input_weight)
     # (u - u_prev)^2 = u^2 - 2 u_prev u + u_prev^2: the rate weight's share of Q, R and S
     Q = C.T @ np.diag([0.0, o.weight_integral, o.weight_force, o.weight_rate]) @ C
+    lay = mdl.layout(prm)
     rel = np.zeros(A.shape[0])
-    rel[2], rel[3] = -1.0, 1.0
-    Q += o.weight_panhead * prm.m_b / prm.K_d * np.outer(rel, rel)
+    rel[lay.n_q + lay.i_sub], rel[lay.n_q + lay.i_head] = -1.0, 1.0
+    # the panhead's impedance squared, m_b / K_d (a chain's m1 k1)
+    w_rel = (o.weight_panhead * prm.m[0] * prm.k[0] if mdl.is_chain(prm)
+             else o.weight_panhead * prm.m_b / prm.K_d)
+    Q += w_rel * np.outer(rel, rel)
     Q += 1e-12 * np.eye(A.shape[0])  # keeps the Riccati solve well posed, no effect otherwise
     R = np.array([[o.weight_input + o.weight_rate]])
     S = -o.weight_rate * C[3:4].T
     K = lqr(A, B, Q, R, S)
     L = kalman_gain(prm, Ts, sensor.noise_y1_m, sensor.noise_force_N,
                     options.frame_force_noise_N)
+    x_s, F_ext0 = mdl.static(prm, F_ref)
     # the harmonic law's gain on a 0.01 Hz grid (interpolated linearly by ctrl_line)
     G_f = np.arange(0.01, options.harmonic_f_max_hz + 0.5, 0.01)
     G, P_inv = harmonic_gain(A, B, C, K, G_f, Ts)
+    chain = prm if mdl.is_chain(prm) else None
     return ControllerDesign(
-        prm=prm, F_ref=float(F_ref), F_ext0=F_ext_eq15(prm.m_a, prm.m_b, F_ref),
-        y2_static=y2_static_eq15(prm.m_b, prm.K_d, F_ref), Ts=Ts, delay_steps=D,
+        prm=None if chain else prm, chain=chain, F_ref=float(F_ref), F_ext0=F_ext0,
+        y2_static=float(x_s[lay.i_head]), Ts=Ts, delay_steps=D,
         alpha=alpha, c_a=c_a, beta=beta, k0=float(k0), L=L, K=K, u_max=actuator.force_limit_N,
         du_max=actuator.rate_limit_N_per_s * Ts, actuator=actuator, sensor=sensor,
         options=options, G_freqs_hz=G_f, G=G, P_inv=P_inv)

@@ -55,6 +55,7 @@ import casadi as ca
 import numpy as np
 
 from ..simulation.prm_step import prm_advance
+from . import model as mdl
 from .design import ControllerDesign
 
 #: Named slices of the state vector, for a buffer of nb commands.
@@ -65,10 +66,11 @@ FIELDS = ("x", "d", "a", "buffer", "z", "f_lp", "psi", "u", "F_ref")
 LINE_INPUTS = ("speed_m_s", "span_m", "dropper_m")
 
 
-def state_slices(n_buffer: int, n_harmonics: int = 0) -> dict[str, slice]:
+def state_slices(n_buffer: int, n_harmonics: int = 0, n_x: int = 4) -> dict[str, slice]:
     """{field: slice of the state vector} (module docstring); psi holds the cancellers'
-    phasors, [Re, Im] per harmonic slot."""
-    sizes = {"x": 4, "d": 1, "a": 1, "buffer": n_buffer, "z": 1, "f_lp": 1,
+    phasors, [Re, Im] per harmonic slot; x has n_x entries (4 for the PRM, 2 N for an N-mass
+    chain)."""
+    sizes = {"x": n_x, "d": 1, "a": 1, "buffer": n_buffer, "z": 1, "f_lp": 1,
              "psi": 2 * n_harmonics, "u": 1, "F_ref": 1}
     out, i = {}, 0
     for name in FIELDS:
@@ -77,8 +79,8 @@ def state_slices(n_buffer: int, n_harmonics: int = 0) -> dict[str, slice]:
     return out
 
 
-def state_size(n_buffer: int, n_harmonics: int = 0) -> int:
-    return state_slices(n_buffer, n_harmonics)["F_ref"].stop
+def state_size(n_buffer: int, n_harmonics: int = 0, n_x: int = 4) -> int:
+    return state_slices(n_buffer, n_harmonics, n_x)["F_ref"].stop
 
 
 def line_size(n_harmonics: int) -> int:
@@ -88,11 +90,12 @@ def line_size(n_harmonics: int) -> int:
 
 
 def initial_state(design: ControllerDesign) -> np.ndarray:
-    """At rest under the static contact force: x- = [0, y2s, 0, 0], memory zero, F_ref."""
+    """At rest under the static contact force: x- = [0, y2s, 0, 0] (a chain's rest state),
+    memory zero, F_ref."""
     g = design
-    s = np.zeros(state_size(g.n_buffer, g.n_harmonics))
-    sl = state_slices(g.n_buffer, g.n_harmonics)
-    s[sl["x"]] = [0.0, g.y2_static, 0.0, 0.0]
+    s = np.zeros(state_size(g.n_buffer, g.n_harmonics, g.n_x))
+    sl = state_slices(g.n_buffer, g.n_harmonics, g.n_x)
+    s[sl["x"]] = [0.0, g.y2_static, 0.0, 0.0] if g.chain is None else g.x_static
     s[sl["F_ref"]] = g.F_ref
     return s
 
@@ -156,8 +159,9 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     without the PRM's dry friction (the linear law of the closed-loop analysis)."""
     g = design
     nb, D, K_h = g.n_buffer, g.delay_steps, g.n_harmonics
-    sl = state_slices(nb, K_h)
-    state = ca.SX.sym("state", state_size(nb, K_h))
+    lay, nx = g.layout, g.n_x
+    sl = state_slices(nb, K_h, nx)
+    state = ca.SX.sym("state", state_size(nb, K_h, nx))
     meas = ca.SX.sym("meas", 2)
     line = ca.SX.sym("line", line_size(K_h))
     xp, dp, a = state[sl["x"]], state[sl["d"]], state[sl["a"]]
@@ -168,13 +172,17 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     L, K = [float(v) for v in g.L], [float(v) for v in g.K]
     contact = F > g.options.contact_force_min_N
     # correction
-    e = y1 - xp[0]
-    x = [xp[i] + L[i] * e for i in range(4)]
-    d = dp + L[4] * e
+    e = y1 - xp[lay.i_frame]
+    x = [xp[i] + L[i] * e for i in range(nx)]
+    d = dp + L[nx] * e
     f = F - F_ref
-    f_d = f - g.k0 * (x[1] - g.y2_static)
+    f_d = f - g.k0 * (x[lay.i_head] - g.y2_static)
     # the LQR law (with the harmonic law: its damping part only)
-    xi = [x[0], x[1] - g.y2_static, x[2], x[3], d, a, *ca.vertsplit(buf), z, f_d, f_lp]
+    if g.chain is None:
+        dx = [x[0], x[1] - g.y2_static, x[2], x[3]]
+    else:
+        dx = [x[i] - float(x_i) for i, x_i in enumerate(g.x_static)]
+    xi = [*dx, d, a, *ca.vertsplit(buf), z, f_d, f_lp]
     v = 0
     for k_i, xi_i in zip(K, xi):
         v = v - k_i * xi_i
@@ -192,7 +200,7 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     if K_h == 0:
         dz = line[0] * g.Ts * f
         windup = ca.logic_or(ca.logic_not(contact),
-                             ca.logic_and(u != v, (v - u) * (-K[6 + nb] * dz) > 0))
+                             ca.logic_and(u != v, (v - u) * (-K[nx + 2 + nb] * dz) > 0))
         z_next = z + ca.if_else(windup, 0, dz)
     else:
         z_next = 0 * z  # the harmonic law has no integral (its mean force is the passive one)
@@ -225,12 +233,20 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     # prediction with the exported PRM step: the frame actuator's force is up on m_a, the
     # panhead actuator's up on m_b (less on the contact input F_y) and down on m_a
     Phi, Gam = g.Phi_Gamma()
-    F_c = g.prm.F_c if friction else 0.0
-    if g.actuator.location == "frame":
-        u_prm = ca.vertcat(g.F_ext0 + a_mean + d, F)
+    F_c = mdl.friction(g.model) if friction else 0.0
+    if g.chain is not None:
+        # a chain's own step; the panhead actuator's reaction on mass 1 (:mod:`.model`)
+        panhead = g.actuator.location == "panhead"
+        x_next = mdl.chain_prediction(
+            g.chain, ca.vertcat(*x), g.F_ext0 + (0.0 if panhead else a_mean) + d,
+            F - a_mean if panhead else F, -a_mean if panhead else 0.0, Phi, Gam,
+            mdl.sub_column(g.chain, g.Ts), F_c, g.Ts)
     else:
-        u_prm = ca.vertcat(g.F_ext0 - a_mean + d, F - a_mean)
-    x_next = prm_advance()(ca.vertcat(*x), u_prm, ca.DM(Phi), ca.DM(Gam), F_c, g.Ts)
+        if g.actuator.location == "frame":
+            u_prm = ca.vertcat(g.F_ext0 + a_mean + d, F)
+        else:
+            u_prm = ca.vertcat(g.F_ext0 - a_mean + d, F - a_mean)
+        x_next = prm_advance()(ca.vertcat(*x), u_prm, ca.DM(Phi), ca.DM(Gam), F_c, g.Ts)
     state_next = ca.vertcat(x_next, d, a_next, u, buf[:nb - 1], z_next, f_lp_next,
                             *psi_next, u, F_ref)
     return ca.Function("ctrl_update", [state, meas, line], [state_next, u],

@@ -27,42 +27,42 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from ..models.prm import PRMParams
-from ..simulation.prm_step import prm_transition
+from . import model as mdl
 
 #: Smallest measurement-noise variance of y1 used in the gain [m^2]: a noise-free sensor would
 #: make the Riccati equation singular.
 _R_FLOOR = 1e-14
 
 
-def transition(prm: PRMParams, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi 4x4, Gamma 4x3) of the exported ``prm_transition(p, Ts)``: the numbers the C
-    computes in ``ctrl_init``."""
-    tr = prm_transition()(p=prm.as_vector(), h=Ts)
-    return np.asarray(tr["Phi"]), np.asarray(tr["Gamma"])
+def transition(prm: mdl.Model, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Phi, Gamma) of the exported ``prm_transition(p, Ts)`` (4x4, 4x3; a chain's
+    ``chain_transition``): the numbers the C computes with."""
+    return mdl.transition(prm, Ts)
 
 
-def estimator_model(prm: PRMParams, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Friction-free linear estimator model in deviations: (A 5x5, G 5x2, H 1x5) with
-    [x; d][k+1] = A [x; d][k] + (known inputs) + G w, w = [contact-force noise, d increment],
-    y1 = H [x; d]."""
+def estimator_model(prm: mdl.Model, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Friction-free linear estimator model in deviations: (A, G, H) with [x; d][k+1] =
+    A [x; d][k] + (known inputs) + G w, w = [contact-force noise, d increment], y1 = H [x; d]
+    (5x5, 5x2, 1x5 for the PRM; n_x + 1 for a chain, y1 its lowest mass)."""
     Phi, Gam = transition(prm, Ts)
-    A = np.zeros((5, 5))
-    A[:4, :4] = Phi
-    A[:4, 4] = Gam[:, 0]
-    A[4, 4] = 1.0
-    G = np.zeros((5, 2))
-    G[:4, 0] = Gam[:, 1]
-    G[4, 1] = 1.0
-    H = np.zeros((1, 5))
-    H[0, 0] = 1.0
+    lay = mdl.layout(prm)
+    nx = lay.n_x
+    A = np.zeros((nx + 1, nx + 1))
+    A[:nx, :nx] = Phi
+    A[:nx, nx] = Gam[:, 0]
+    A[nx, nx] = 1.0
+    G = np.zeros((nx + 1, 2))
+    G[:nx, 0] = Gam[:, 1]
+    G[nx, 1] = 1.0
+    H = np.zeros((1, nx + 1))
+    H[0, lay.i_frame] = 1.0
     return A, G, H
 
 
-def kalman_gain(prm: PRMParams, Ts: float, noise_y1_m: float, noise_force_N: float,
+def kalman_gain(prm: mdl.Model, Ts: float, noise_y1_m: float, noise_force_N: float,
                 frame_force_noise_N: float) -> np.ndarray:
-    """Steady-state Kalman gain L (5,) of the filter form (correction of the prediction):
-    contact-force noise noise_force_N [N] on the panhead input, a random walk of
+    """Steady-state Kalman gain L (n_x + 1,) of the filter form (correction of the
+    prediction): contact-force noise noise_force_N [N] on the panhead input, a random walk of
     frame_force_noise_N [N/sqrt(s)] on d, white noise noise_y1_m [m] on y1."""
     A, G, H = estimator_model(prm, Ts)
     W = np.diag([max(noise_force_N, 1e-3) ** 2, frame_force_noise_N ** 2 * Ts + 1e-12])

@@ -19,27 +19,27 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..models.prm import PRMParams, prm_linear
 from ..simulation.prm_step import gauss_legendre
+from . import model as mdl
 from .design import ControllerDesign, actuator_coefficients, delay_samples
 from .law import ctrl_line, ctrl_update, initial_state
 
 
-def _plant(prm: PRMParams, k: float, m_w: float, Ts: float):
-    """(Phi, Gamma, c_F) of the plant in deviations: inputs [force on m_a, force down on m_b]
-    (Gamma 4x2; the contact-force disturbance f_d enters through the second), F = c_F x +
-    f_d."""
-    p = prm.replace(m_b=prm.m_b + m_w)
-    lin = prm_linear()(p=p.as_vector())
-    A, B = np.asarray(lin["A"]), np.asarray(lin["B"])
+def _plant(prm: mdl.Model, k: float, m_w: float, Ts: float):
+    """(Phi, Gamma, c_F, layout) of the plant in deviations: inputs [force on the frame,
+    force down on the panhead, force up on the mass below the panhead] (Gamma n_x x 3; the
+    contact-force disturbance f_d enters through the second), F = c_F x + f_d."""
+    p = mdl.with_head_mass(prm, m_w)
+    lay = mdl.layout(p)
+    A, B = mdl.continuous(p)
     Ak = A.copy()
-    Ak[:, 1] += k * B[:, 1]
-    Phi, Gam = gauss_legendre(ca.DM(Ak), ca.DM(B), Ts)
+    Ak[:, lay.i_head] += k * B[:, 1]
+    Phi, Gam = mdl.discretize(p, Ak, B, Ts)
     # measured force: k dy2 + m_w dy2'' (the wire mass's inertia is felt by the load cells)
-    c_F = np.zeros(4)
-    c_F[1] = k
-    c_F += m_w * Ak[3, :]
-    return np.asarray(ca.evalf(Phi)), np.asarray(ca.evalf(Gam)), c_F
+    c_F = np.zeros(lay.n_x)
+    c_F[lay.i_head] = k
+    c_F += m_w * Ak[lay.n_q + lay.i_head, :]
+    return Phi, Gam, c_F, lay
 
 
 def controller_matrices(design: ControllerDesign, line=None):
@@ -62,30 +62,33 @@ def controller_matrices(design: ControllerDesign, line=None):
     return tuple(np.asarray(M) for M in jac(ca.DM.zeros(nc), ca.DM.zeros(2)))
 
 
-def loop_with_disturbance(design: ControllerDesign, plant: PRMParams | None = None,
+def loop_with_disturbance(design: ControllerDesign, plant: mdl.Model | None = None,
                           k: float | None = None, m_w: float = 0.0, lag_s: float | None = None,
                           delay_s: float | None = None, line=None, controller=None):
     """(A, b, c, e, h, c_d) of the loop broken at the command with the contact-force
     disturbance f_d (what the line adds to the spring's force k dy2: the stiffness varying
     over the span, the wire's waves): s[k+1] = A s + b u_plant + e f_d, u_ctrl = c s + c_d f_d,
     F - F_ref = h s + f_d, for a plant (default: the design's PRM with F_c = 0 and the
-    design's k0 and actuator). ``controller``: :func:`controller_matrices` if already
+    design's k0 and actuator; a PRM or a chain, whichever the design is). ``controller``: :func:`controller_matrices` if already
     computed for this design and ``line``."""
     g = design
     Ts = g.Ts
-    plant = (plant or g.prm)
+    plant = (plant or mdl.without_friction(g.model))
     k = g.k0 if k is None else k
     lag_s = g.actuator.lag_s if lag_s is None else lag_s
     delay_s = g.actuator.delay_s if delay_s is None else delay_s
     Dp = delay_samples(delay_s, Ts)
     alpha_p, c_p = actuator_coefficients(lag_s, Ts)
-    Phi_p, gam_p, c_F = _plant(plant, k, m_w, Ts)
-    g_u = gam_p[:, 0] if g.actuator.location == "frame" else -(gam_p[:, 0] + gam_p[:, 1])
+    Phi_p, gam_p, c_F, lay = _plant(plant, k, m_w, Ts)
+    i_sub_col = 2 if mdl.is_chain(plant) else 0
+    g_u = (gam_p[:, 0] if g.actuator.location == "frame"
+           else -(gam_p[:, i_sub_col] + gam_p[:, 1]))
     Ac, Bc, Cc, Dc = controller if controller is not None else controller_matrices(g, line)
     nc = Ac.shape[0]
     npb = max(Dp, 1)
-    n = 4 + 1 + npb + nc
-    i_a, i_b, i_c = 4, 5, 5 + npb
+    nx = lay.n_x
+    n = nx + 1 + npb + nc
+    i_a, i_b, i_c = nx, nx + 1, nx + 1 + npb
     A = np.zeros((n, n))
     b, e, h = np.zeros(n), np.zeros(n), np.zeros(n)
     # the plant: the command reaching the lag (buffer's Dp-th, or u itself), the lag, the PRM
@@ -94,11 +97,11 @@ def loop_with_disturbance(design: ControllerDesign, plant: PRMParams | None = No
         b_row[i_b + Dp - 1] = 1.0
     else:
         b_u = 1.0
-    A[:4, :4] = Phi_p
-    A[:4, i_a] += c_p * g_u
-    A[:4] += np.outer(g_u, (1 - c_p) * b_row)
-    b[:4] += g_u * (1 - c_p) * b_u
-    e[:4] = gam_p[:, 1]
+    A[:nx, :nx] = Phi_p
+    A[:nx, i_a] += c_p * g_u
+    A[:nx] += np.outer(g_u, (1 - c_p) * b_row)
+    b[:nx] += g_u * (1 - c_p) * b_u
+    e[:nx] = gam_p[:, 1]
     A[i_a, i_a] = alpha_p
     A[i_a] += (1 - alpha_p) * b_row
     b[i_a] += (1 - alpha_p) * b_u
@@ -107,9 +110,9 @@ def loop_with_disturbance(design: ControllerDesign, plant: PRMParams | None = No
         A[i_b + j, i_b + j - 1] = 1.0
     # measurements [y1, F - F_ref] = M s + [0, 1] f_d
     M = np.zeros((2, n))
-    M[0, 0] = 1.0
-    M[1, :4] = c_F
-    h[:4] = c_F
+    M[0, lay.i_frame] = 1.0
+    M[1, :nx] = c_F
+    h[:nx] = c_F
     A[i_c:, i_c:] = Ac
     A[i_c:] += Bc @ M
     e[i_c:] = Bc[:, 1]
@@ -141,10 +144,11 @@ def sensitivity(design: ControllerDesign, freqs_hz, **plant) -> np.ndarray:
     I = np.eye(n)
     t_on = 1.0 + np.linalg.solve(zz[:, None, None] * I - Acl, np.broadcast_to(
         e_cl, (zz.size, n))[..., None])[..., 0] @ h
-    # passive: with u = 0 only the plant's own four states respond
-    I4 = np.eye(4)
-    t_off = 1.0 + np.linalg.solve(zz[:, None, None] * I4 - A[:4, :4], np.broadcast_to(
-        e[:4], (zz.size, 4))[..., None])[..., 0] @ h[:4]
+    # passive: with u = 0 only the plant's own states respond
+    nx = mdl.layout(plant.get("plant") or design.model).n_x
+    Ix = np.eye(nx)
+    t_off = 1.0 + np.linalg.solve(zz[:, None, None] * Ix - A[:nx, :nx], np.broadcast_to(
+        e[:nx], (zz.size, nx))[..., None])[..., 0] @ h[:nx]
     return np.abs(t_on / t_off)
 
 
