@@ -22,13 +22,14 @@ from .controller import guards as controller_guards
 from .controller.options import LAWS, ActuatorOptions, DesignOptions, SensorOptions
 from .errors import InputError
 from .reports import control as report
-from .results import check_origin, read_prm
+from .results import check_origin, read_chain
 
 DESCRIPTION = """\
 Design an active-pantograph contact-force controller from the identified PRM of CONFIG
 (DIR/result.json from 'python -m panto_casadi.identify CONFIG'): a Kalman estimator whose
 prediction is the exported prm_advance, driven by the measured contact force and corrected by
-the frame displacement y1 at M5; an LQR with integral action on the contact-force error,
+the frame displacement y1 at M5 (a result of a three-mass chain: the chain, its lowest mass's
+displacement); an LQR with integral action on the contact-force error,
 designed on prm_linear with the actuator's delay and lag and the line's mean contact
 stiffness; the whole sample step one CasADi Function, ctrl_update, generated to C. Writes to
 DIR:
@@ -75,6 +76,10 @@ def _parser():
     p.add_argument("--result", type=Path, default=None,
                    help="identify's result.json (default: DIR/result.json)")
     p.add_argument("--seed", type=int, default=0, help="seed of the sensor noise (default 0)")
+    p.add_argument("--static-force", type=float, default=None,
+                   help="static contact force [N] the controller holds, for a result without "
+                        "one (a frequency-response fit, e.g. a three-mass chain; default: the "
+                        "--catenary case's pantograph's)"),
     p.add_argument("--law", choices=LAWS, default="lqr",
                    help="control law: lqr (LQR behind the speed gate, default) or harmonic "
                         "(an internal model of the span-periodic disturbance)")
@@ -111,7 +116,7 @@ def main(argv=None) -> int:
     result_path = args.result or out / "result.json"
     if note := check_origin(result_path, cfg, args.result is not None):
         print(note)
-    prm = read_prm(result_path, args.config)  # before any work
+    prm = read_chain(result_path, args.config)  # the PRM, or a chain without one; before work
     controller_guards.check_timing(prm, actuator.delay_s, sensor.period_s)
     case = (catenary_config.with_spans(catenary_config.load(args.catenary), args.spans)
             if args.catenary is not None else None)
@@ -123,7 +128,7 @@ def main(argv=None) -> int:
             cfg, prm, stage, actuator, sensor, case=case, speeds=speeds,
             reference_speed=args.reference_speed, seed=args.seed,
             catenary_path=args.catenary, options=DesignOptions(law=args.law), log=log,
-            tick=check_interrupt)
+            tick=check_interrupt, static_force=args.static_force)
         if res.runs:
             pairs = [(r.label, r.pair) for r in res.runs]
             title = f"{cfg.name} on {case.name}"
@@ -140,7 +145,7 @@ def main(argv=None) -> int:
     worst = res.stability["worst_spectral_radius_pm20"]
     if worst >= 1:
         # published for inspection, but not a usable design: exit 3
-        print(f"error: the controller design is UNSTABLE with the PRM off by +-20 % (spectral "
+        print(f"error: the controller design is UNSTABLE with the model off by +-20 % (spectral "
               f"radius {worst:.6f} >= 1); see {out}/control.json", file=sys.stderr)
         return 3
     return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,23 +24,27 @@ from .catenary import config as catenary_config
 from .catenary.model import build_model
 from .catenary.pantographs import (
     ActuatedPRMPantograph,
+    ChainPantograph,
     PAMPantograph,
     PRMPantograph,
 )
 from .catenary.solver import elasticity
 from .config import Config
 from .controller import c_code, stability
+from .controller import model as mdl
 from .controller.closed_loop import ControlledPantograph, Pair, run_pair
 from .controller.design import ControllerDesign, design
 from .controller.options import ActuatorOptions, DesignOptions, SensorOptions, panhead_actuator
+from .controller.plants import ActuatedChainPantograph
 from .errors import InputError
+from .models.chain import Chain
 from .models.prm import PRMParams
 
 Log = Callable[[str], None]
 
 #: The PRM parameters varied by +-20 % in the robustness check (F_c is left out: the check is
-#: on the friction-free linear loop).
-ROBUST_NAMES = ("m_a", "K_c", "D_c", "m_b", "K_d", "D_d")
+#: on the friction-free linear loop); a chain's are all its masses, springs and dampers.
+ROBUST_NAMES = mdl.PRM_ROBUST
 
 
 def _quiet(_msg: str) -> None:
@@ -51,7 +56,8 @@ class ControlRun:
     """One plant at one speed, passive and active."""
 
     plant: str
-    """"pam" (the config's articulated model) or "reference" (the case's lumped chain)."""
+    """"pam" (the config's articulated model), "chain" (the identified chain of a config
+    without a PAM, e.g. a three-mass fit) or "reference" (the case's lumped chain)."""
     actuator: str
     """"frame" or "panhead"."""
     label: str
@@ -99,7 +105,8 @@ class ControlResult:
 
 
 def design_json(g: ControllerDesign, stab: dict) -> dict:
-    return {"prm": g.prm.__dict__, "F_ref_N": g.F_ref, "F_ext0_N": g.F_ext0,
+    model = {"prm": g.prm.__dict__} if g.chain is None else {"chain": mdl.as_json(g.chain)}
+    return {**model, "F_ref_N": g.F_ref, "F_ext0_N": g.F_ext0,
             "period_s": g.Ts, "delay_samples": g.delay_steps,
             "contact_stiffness_N_per_m": g.k0, "law": g.options.law,
             "speed_gate_span_hz": g.options.on_span_hz, "kalman_gain": list(map(float, g.L)),
@@ -108,14 +115,36 @@ def design_json(g: ControllerDesign, stab: dict) -> dict:
             "weights": dataclasses.asdict(g.options), "stability": stab}
 
 
-def reference_prm(case) -> PRMParams:
-    """The case's lumped reference pantograph (panhead first) as a PRM with F_c = 0."""
+def reference_prm(case) -> PRMParams | Chain:
+    """The case's lumped reference pantograph (panhead first) as a PRM with F_c = 0 (two
+    masses) or as a chain of three masses."""
     ch = case.pantograph
+    if len(ch.masses) == 3:
+        return Chain(m=ch.masses, k=ch.stiffnesses, c=ch.dampers, F_c=0.0)
     if len(ch.masses) != 2:
-        raise InputError(f"{case.source}: pantograph: the reference run needs a two-mass chain, "
-                         f"got {len(ch.masses)} masses (use --reference-speed 0)")
+        raise InputError(f"{case.source}: pantograph: the reference run needs a chain of two or "
+                         f"three masses, got {len(ch.masses)} (use --reference-speed 0)")
     return PRMParams(m_a=ch.masses[1], K_c=1.0 / ch.stiffnesses[1], D_c=ch.dampers[1], F_c=0.0,
                      m_b=ch.masses[0], K_d=1.0 / ch.stiffnesses[0], D_d=ch.dampers[0])
+
+
+def _plants(model, F0: float, location: str):
+    """(passive, actuated) pantograph factories of a lumped ``model`` (PRM or chain)."""
+    if isinstance(model, Chain):
+        return (lambda: ChainPantograph(model, F0),
+                lambda: ActuatedChainPantograph(model, F0, location=location))
+    return (lambda: PRMPantograph(model, F0),
+            lambda: ActuatedPRMPantograph(model, F0, location=location))
+
+
+def _corners(g: ControllerDesign):
+    """(factors, plant) over the 2^n corners of the design model's masses, springs and
+    dampers off by +-20 %, friction-free."""
+    p0 = mdl.without_friction(g.model)
+    names = mdl.robust_names(p0)
+    for signs in itertools.product((0.8, 1.2), repeat=len(names)):
+        factors = dict(zip(names, signs))
+        yield factors, mdl.scaled(p0, factors)
 
 
 def contact_stiffness(case, model) -> tuple[float, float, float]:
@@ -128,21 +157,23 @@ def contact_stiffness(case, model) -> tuple[float, float, float]:
 
 
 def stability_summary(g: ControllerDesign, k_range) -> dict:
-    """Spectral radius of the closed loop on the friction-free PRM with the line as a spring:
-    nominal (design model), and the largest over all 2^6 corners of the PRM's m_a, K_c, D_c,
-    m_b, K_d, D_d off by +-20 % with the stiffness at both ends of ``k_range``."""
-    p0 = g.prm.replace(F_c=0.0)
-    worst, where = 0.0, None
-    for signs in itertools.product((0.8, 1.2), repeat=len(ROBUST_NAMES)):
-        p = p0.replace(**{n: getattr(p0, n) * s for n, s in zip(ROBUST_NAMES, signs)})
+    """Spectral radius of the closed loop on the friction-free model with the line as a
+    spring: nominal (design model), and the largest over all 2^6 corners of the PRM's m_a,
+    K_c, D_c, m_b, K_d, D_d (a three-mass chain's 2^9 of its masses, springs and dampers) off
+    by +-20 % with the stiffness at both ends of ``k_range``."""
+    p0 = mdl.without_friction(g.model)
+    ctl = stability.controller_matrices(g)
+    worst, where, n = 0.0, None, 0
+    for factors, p in _corners(g):
+        n += 1
         for k in k_range:
-            r = stability.spectral_radius(g, plant=p, k=k)
+            r = stability.spectral_radius(g, plant=p, k=k, controller=ctl)
             if r > worst:
-                worst, where = r, {"factors": dict(zip(ROBUST_NAMES, signs)), "k_N_per_m": k}
-    return {"nominal_spectral_radius": stability.spectral_radius(g, plant=p0),
+                worst, where = r, {"factors": factors, "k_N_per_m": k}
+    return {"nominal_spectral_radius": stability.spectral_radius(g, plant=p0, controller=ctl),
             "worst_spectral_radius_pm20": worst, "worst_case": where,
-            "stiffness_range_N_per_m": list(k_range),
-            **stability.margins(g, plant=p0)}
+            "corners": n, "stiffness_range_N_per_m": list(k_range),
+            **stability.margins(g, plant=p0, controller=ctl)}
 
 
 def sensitivity_check(g: ControllerDesign, speeds_kmh, span_m: float, dropper_m: float,
@@ -150,9 +181,11 @@ def sensitivity_check(g: ControllerDesign, speeds_kmh, span_m: float, dropper_m:
     """Per speed: the largest |S| (contact force over the passive one, for the contact-force
     disturbance, :func:`.stability.sensitivity`) at the frequencies a span-periodic line
     excites, the harmonics n v / L up to ``f_max_hz``; on the design model and the worst over
-    all 2^6 corners of the PRM +-20 % with the contact stiffness at both ends of
-    ``k_range`` (the friction-free linear loop; with the speed gate closed |S| = 1)."""
-    p0 = g.prm.replace(F_c=0.0)
+    all corners of the model +-20 % (:func:`stability_summary`) with the contact stiffness at
+    both ends of ``k_range`` (the friction-free linear loop; with the speed gate closed
+    |S| = 1)."""
+    p0 = mdl.without_friction(g.model)
+    n_corners = 2 ** len(mdl.robust_names(p0)) * len(k_range)
     out = []
     for v_kmh in speeds_kmh:
         line = (v_kmh / 3.6, span_m, dropper_m)
@@ -163,13 +196,12 @@ def sensitivity_check(g: ControllerDesign, speeds_kmh, span_m: float, dropper_m:
         if not row["gate_on"]:  # u = 0: the passive pantograph, |S| = 1 by definition
             out.append({**row, "max_S_nominal": 1.0, "max_S_nominal_at_Hz": None,
                         "max_S_pm20": 1.0, "max_S_pm20_at_Hz": None, "unstable_corners_pm20": 0,
-                        "corners": 2 ** 6 * len(k_range)})
+                        "corners": n_corners})
             continue
         ctl = stability.controller_matrices(g, line)
         nominal = stability.sensitivity(g, f, plant=p0, controller=ctl)
         worst, at, unstable = 0.0, None, 0
-        for signs in itertools.product((0.8, 1.2), repeat=len(ROBUST_NAMES)):
-            p = p0.replace(**{n: getattr(p0, n) * s for n, s in zip(ROBUST_NAMES, signs)})
+        for _, p in _corners(g):
             for k in k_range:
                 S = stability.sensitivity(g, f, plant=p, k=k, controller=ctl)
                 if not np.all(np.isfinite(S)):
@@ -179,7 +211,7 @@ def sensitivity_check(g: ControllerDesign, speeds_kmh, span_m: float, dropper_m:
         out.append({**row, "max_S_nominal": float(nominal.max()),
                     "max_S_nominal_at_Hz": float(f[nominal.argmax()]),
                     "max_S_pm20": worst, "max_S_pm20_at_Hz": at,
-                    "unstable_corners_pm20": unstable, "corners": 2 ** 6 * len(k_range)})
+                    "unstable_corners_pm20": unstable, "corners": n_corners})
     return out
 
 
@@ -198,21 +230,26 @@ def _build(g: ControllerDesign, cdir: Path, library: Path) -> list[Path]:
     return [*files, c_code.compile_library(cdir, library)]
 
 
-def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
+def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
                 actuator: ActuatorOptions | None = None, sensor: SensorOptions | None = None,
                 case=None, speeds=(), reference_speed: float | None = None, seed: int = 0,
                 catenary_path: Path | None = None, options: DesignOptions | None = None,
                 panhead: ActuatorOptions | None = None, log: Log = _quiet,
-                tick: Callable[[], None] = lambda: None) -> ControlResult:
+                tick: Callable[[], None] = lambda: None,
+                static_force: float | None = None) -> ControlResult:
     """Design, generate (into ``build_dir``: c/, libcontroller.so, reference/...), check and,
     with a catenary ``case``, run the closed loops.
 
-    ``speeds`` [km/h]: the PAM runs; ``reference_speed`` [km/h]: the reference pantograph's
+    ``prm``: the identified PRM, or the chain of a result without one (a three-mass fit);
+    ``speeds`` [km/h]: the PAM runs (without a PAM in the config: the identified model itself,
+    with its friction, as the plant); ``reference_speed`` [km/h]: the reference pantograph's
     run (None: the case's highest validation speed; 0: none); ``seed``: the sensor noise;
     ``tick`` is called between runs (the command's interrupt check); ``panhead``: the active
     panhead of the reference pantograph's second run (default
-    :func:`~.controller.options.panhead_actuator`). Bad input raises InputError before any
-    work."""
+    :func:`~.controller.options.panhead_actuator`); ``static_force`` [N]: the contact force
+    the controller holds (default: the PAM's static one, the measured record's, or for a
+    frequency-response result the catenary case's pantograph's). Bad input raises InputError
+    before any work."""
     actuator, sensor = actuator or ActuatorOptions(), sensor or SensorOptions()
     options = options or DesignOptions()
     panhead = panhead or panhead_actuator(actuator.delay_s)
@@ -220,7 +257,7 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
         o.validate()
     ref_speed, ref = 0.0, None
     if case is not None:
-        if cfg.pam is None:
+        if cfg.pam is None and not isinstance(prm, Chain):
             raise InputError(f"{cfg.source}: no 'pam' section: the closed loop runs on the "
                              "articulated model (omit --catenary for the controller alone)")
         for v in speeds:
@@ -233,14 +270,26 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
         if case.numerics.time_step > actuator.delay_s:
             raise InputError(f"--delay: {actuator.delay_s:g} s is shorter than the catenary's "
                              f"time step {case.numerics.time_step:g} s")
+    if static_force is not None:
+        if cfg.pam is not None or cfg.measurement is not None:
+            raise InputError(f"--static-force: {cfg.source} gives the static contact force "
+                             "(its PAM's, or its measured record's); the option is for a "
+                             "frequency-response result, which has none")
+        if not (math.isfinite(static_force) and static_force > 0):
+            raise InputError(f"--static-force: must be a finite number > 0, got "
+                             f"{static_force!r}")
+    setup = None
     if cfg.pam is not None:
         setup = pipeline.build_pam(cfg, log)
         F0 = setup.op.contact_force
     elif cfg.measurement is not None:
         F0 = cfg.measurement.static_contact_force_N
+    elif static_force is not None or case is not None:
+        F0 = case.pantograph.static_force if static_force is None else float(static_force)
     else:
         raise InputError(f"{cfg.source}: neither a 'pam' nor a 'measurement' section: no "
-                         "static contact force to design the controller for")
+                         "static contact force to design the controller for (give "
+                         "--static-force or a --catenary case)")
     model = k_mean = k_range = catenary = None
     if case is not None:
         model = build_model(case.catenary, case.numerics.element_length)
@@ -260,7 +309,7 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
         k_range = (g.k0 / 1.5, g.k0 * 1.8)
     stab = stability_summary(g, k_range)
     log(f"controller: delay {g.delay_steps} samples, closed loop spectral radius "
-        f"{stab['nominal_spectral_radius']:.6f}, worst with the PRM off by +-20 % "
+        f"{stab['nominal_spectral_radius']:.6f}, worst with the model off by +-20 % "
         f"{stab['worst_spectral_radius_pm20']:.6f}")
     build_dir = Path(build_dir)
     lib = build_dir / c_code.LIBRARY
@@ -272,21 +321,29 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
         return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files))
     span = case.catenary.span_length
     dropper = float(np.mean(np.diff(case.catenary.droppers.positions)))
-    log(f"sensitivity check at {len(speeds)} speeds (64 corners of the PRM +-20 %, 2 "
-        "stiffnesses)")
+    log(f"sensitivity check at {len(speeds)} speeds ({stab['corners']} corners of the model "
+        "+-20 %, 2 stiffnesses)")
     sens = sensitivity_check(g, speeds, span, dropper, k_range)
     runs = []
+    if setup is not None:
+        kind, who = "pam", "PAM"
+        passive = lambda: PAMPantograph(setup.model, setup.op)  # noqa: E731
+        actuated = lambda: PAMPantograph(setup.model, setup.op, actuated=True)  # noqa: E731
+    else:  # the identified model itself (a chain of a frequency-response fit)
+        kind, who = "chain", f"{mdl.layout(prm).n_q}-mass chain"
+        passive, actuated = _plants(prm, F0, actuator.location)
     for v in speeds:
-        log(f"PAM at {v:g} km/h, passive and active")
+        log(f"{who} at {v:g} km/h, passive and active")
         line = (v / 3.6, span, dropper)
-        pr = run_pair(case, model, lambda: PAMPantograph(setup.model, setup.op),
+        pr = run_pair(case, model, passive,
                       lambda line=line: ControlledPantograph(
-                          PAMPantograph(setup.model, setup.op, actuated=True),
-                          c_code.CController(lib), actuator, sensor, seed=seed, line=line), v)
+                          actuated(), c_code.CController(lib), actuator, sensor, seed=seed,
+                          line=line), v)
         tick()
-        e = _entry("pam", pr, actuator)
-        runs.append(ControlRun("pam", "frame", f"{cfg.name} (PAM) at {v:g} km/h", pr, e))
-        log(f"PAM at {v:g} km/h: std {e['passive']['std_N']:.2f} -> "
+        e = _entry(kind, pr, actuator)
+        runs.append(ControlRun(kind, actuator.location, f"{cfg.name} ({who}) at {v:g} km/h",
+                               pr, e))
+        log(f"{who} at {v:g} km/h: std {e['passive']['std_N']:.2f} -> "
             f"{e['active']['std_N']:.2f} N ({e['std_change_percent']:+.1f} %), "
             f"|u| <= {e['u_max_N']:.1f} N")
     g_ref = stab_ref = g_pan = stab_pan = None
@@ -301,10 +358,11 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
             files += _build(g_a, sub / "c", lib_a)
             log(f"reference pantograph at {ref_speed:g} km/h, {act.location} actuator, passive "
                 "and active")
-            pr = run_pair(case, model, lambda: PRMPantograph(ref, F_ref),
-                          lambda act=act, lib_a=lib_a: ControlledPantograph(
-                              ActuatedPRMPantograph(ref, F_ref, location=act.location),
-                              c_code.CController(lib_a), act, sensor, seed=seed, line=line),
+            passive_r, actuated_r = _plants(ref, F_ref, act.location)
+            pr = run_pair(case, model, passive_r,
+                          lambda actuated_r=actuated_r, act=act, lib_a=lib_a:
+                          ControlledPantograph(actuated_r(), c_code.CController(lib_a), act,
+                                               sensor, seed=seed, line=line),
                           ref_speed)
             tick()
             runs.append(ControlRun("reference", act.location,

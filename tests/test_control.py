@@ -192,6 +192,47 @@ def test_closed_loop_on_the_prm_is_stable_with_parameters_off_by_20_percent():
     assert np.max(np.abs(f[-2000:])) < 0.05 * np.max(np.abs(f[:2000]))
 
 
+@pytest.mark.parametrize("D_c", [0.62, 5.0, 10.0, 20.0, 30.0])
+def test_the_designed_loop_is_stable_on_its_design_model_over_a_grid_of_prms(D_c):
+    """A grid of PRMs (dampers 0.6-30 N s/m, masses and springs +-30 %, two stiffnesses of
+    the line): the LQR's closed loop on its own design model has a spectral radius below 1.
+    The analysis linearizes the law without friction; before it predicted with the
+    friction's closed form at F_c = 0, whose derivative at a rest state with an exactly zero
+    free displacement is that of a 1/4-stuck frame (an fmin/fmax tie), so some of these
+    (D_c = D_d = 5: 1.0012) came out unstable by round-off."""
+    radii = []
+    for D_d, s_m, s_k, k0 in itertools.product((0.9, 5.0, 10.0, 20.0, 30.0), (0.7, 1.3),
+                                               (0.7, 1.3), (2000.0, 4000.0)):
+        p = PRM.replace(F_c=0.0, D_c=D_c, D_d=D_d, m_a=PRM.m_a * s_m, m_b=PRM.m_b / s_m,
+                        K_c=PRM.K_c * s_k, K_d=PRM.K_d / s_k)
+        radii.append(stability.spectral_radius(design(p, F0, contact_stiffness=k0)))
+    assert max(radii) < 1.0, max(radii)
+
+
+def test_the_loop_matrix_of_a_damped_prm_is_its_independent_simulation():
+    """D_c = D_d = 5 N s/m, where the old linearization said unstable (1.0012): the loop
+    matrix's free response against the hand-written, matrix-exponential plant with the law's
+    own Function in the loop; both decay."""
+    p = PRM.replace(F_c=0.0, D_c=5.0, D_d=5.0)
+    g = design(p, F0, contact_stiffness=K0)
+    py = PyController(g)
+    py.set_line(1e3, 1.0, 0.0)
+    x0 = [2e-3, 1e-3, 0.0, 0.0, 0.0]
+    n = 6000
+    f_sim = _simulate_independently(py, p, K0, g.actuator.lag_s, g.delay_steps, g.Ts, n, x0)
+    A, b, c = stability.loop(g)
+    Acl = A + np.outer(b, c)
+    s = np.zeros(A.shape[0])
+    s[:4] = x0[:4]
+    f_mat = []
+    for _ in range(n):
+        f_mat.append(K0 * s[1])
+        s = Acl @ s
+    assert np.max(np.abs(np.array(f_mat) - f_sim)) < 4e-3 * np.max(np.abs(f_sim))
+    assert stability.spectral_radius(g) < 1.0
+    assert np.max(np.abs(f_sim[-1000:])) < 0.05 * np.max(np.abs(f_sim[:1000]))
+
+
 # ------------------------------------------------------------------- toy catenary
 
 

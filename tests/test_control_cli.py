@@ -19,6 +19,12 @@ from panto_casadi.codegen.c_export import STRICT_FLAGS
 from panto_casadi.compiled import compiler
 
 CATENARY = ROOT / "configs" / "catenary_en50318.yaml"
+DSA380 = ROOT / "configs" / "dsa380_frf.yaml"
+#: A three-mass chain result as identify writes it for configs/dsa380_frf.yaml (no "prm").
+CHAIN3 = {"status": "ok", "domain": "frequency",
+          "chain": {"order": 3, "masses_kg": [7.12, 6.0, 5.8],
+                    "stiffness_N_per_m": [9430.0, 14100.0, 0.1],
+                    "damping_Ns_per_m": [10.0, 5.0, 0.5], "dry_friction_N": 0.0}}
 needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
 
 
@@ -37,10 +43,11 @@ def _coarse_case(tmp_path):
     return path
 
 
-def _out_with_result(tmp_path):
+def _out_with_result(tmp_path, result=None):
     out = tmp_path / "out"
     out.mkdir()
-    (out / "result.json").write_text(json.dumps({"status": "ok", "prm": TABLE2.__dict__}))
+    result = {"status": "ok", "prm": TABLE2.__dict__} if result is None else result
+    (out / "result.json").write_text(json.dumps(result))
     return out
 
 
@@ -111,6 +118,44 @@ def test_without_a_catenary_the_command_designs_and_generates_only(tmp_path):
     r = json.loads((out / "control.json").read_text())
     assert r["runs"] == [] and r["design"]["delay_samples"] == 3
     assert "#define CTRL_DELAY_STEPS 3" in (out / "c" / "controller.h").read_text()
+
+
+@needs_cc
+def test_a_three_mass_chain_result_is_the_design_model_and_the_plant(tmp_path):
+    """A frequency-response result (a three-mass chain, no PRM): the controller is designed on
+    the chain, checked over its 2^9 corners +-20 %, and closed around the chain itself (with
+    the static force of the case's pantograph) on the coarse line."""
+    out = _out_with_result(tmp_path, CHAIN3)
+    p = _cmd(DSA380, "--catenary", _coarse_case(tmp_path), "--speed", "160",
+             "--reference-speed", "0", "--out", out, "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert "3-mass chain" in p.stdout
+    r = json.loads((out / "control.json").read_text())
+    d = r["design"]
+    assert d["chain"]["masses_kg"] == [7.12, 6.0, 5.8] and "prm" not in d
+    assert d["stability"]["corners"] == 512
+    assert d["stability"]["worst_spectral_radius_pm20"] < 1.0
+    assert "#define CTRL_N_X 6" in (out / "c" / "controller.h").read_text()
+    (run,) = r["runs"]
+    assert (run["plant"], run["actuator"], run["speed_kmh"]) == ("chain", "frame", 160)
+    assert run["active"]["std_N"] < 0.8 * run["passive"]["std_N"]
+    assert 0 < run["u_max_N"] <= 100.0
+    assert r["sensitivity"][0]["corners"] == 1024
+
+
+@pytest.mark.parametrize("args,message", [
+    (lambda tmp: [DSA380, "--out", _out_with_result(tmp, CHAIN3)],
+     "no static contact force"),
+    (lambda tmp: [DSA150, "--out", _out_with_result(tmp), "--static-force", "120"],
+     "--static-force: "),
+    (lambda tmp: [DSA380, "--out", _out_with_result(tmp, CHAIN3), "--static-force", "-5"],
+     "--static-force: must be a finite number > 0"),
+])
+def test_a_chain_without_a_static_force_is_refused_in_one_line(tmp_path, capfd, args, message):
+    code, _, err = in_process(capfd, control.main, *args(tmp_path))
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], err
 
 
 @pytest.mark.parametrize("args,message", [

@@ -48,13 +48,11 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from ..models.chain import Chain
 from ..models.prm import PRMParams
-from ..simulation.prm_step import gauss_legendre
 from . import model as mdl
 from .observer import kalman_gain
 from .options import ActuatorOptions, DesignOptions, SensorOptions

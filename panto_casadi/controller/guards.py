@@ -20,9 +20,11 @@ MIN_SAMPLES_PER_MODE = 4.0
 MAX_DELAY_SAMPLES = 200
 
 
-def check_timing(prm: PRMParams, delay_s: float, period_s: float) -> None:
-    """InputError naming --period or --delay when the design cannot be built or be right."""
-    f_max = float(Chain.from_prm(prm).natural_frequencies()[-1])
+def check_timing(prm: PRMParams | Chain, delay_s: float, period_s: float) -> None:
+    """InputError naming --period or --delay when the design cannot be built or be right
+    (for the PRM or a chain)."""
+    chain = prm if isinstance(prm, Chain) else Chain.from_prm(prm)
+    f_max = float(chain.natural_frequencies()[-1])
     if period_s * f_max * MIN_SAMPLES_PER_MODE > 1.0:
         raise InputError(
             f"--period: {period_s:g} s samples the PRM's fastest mode ({f_max:.3g} Hz) fewer "

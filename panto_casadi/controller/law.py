@@ -233,20 +233,30 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     # prediction with the exported PRM step: the frame actuator's force is up on m_a, the
     # panhead actuator's up on m_b (less on the contact input F_y) and down on m_a
     Phi, Gam = g.Phi_Gamma()
-    F_c = mdl.friction(g.model) if friction else 0.0
+    panhead = g.actuator.location == "panhead"
     if g.chain is not None:
         # a chain's own step; the panhead actuator's reaction on mass 1 (:mod:`.model`)
-        panhead = g.actuator.location == "panhead"
-        x_next = mdl.chain_prediction(
-            g.chain, ca.vertcat(*x), g.F_ext0 + (0.0 if panhead else a_mean) + d,
-            F - a_mean if panhead else F, -a_mean if panhead else 0.0, Phi, Gam,
-            mdl.sub_column(g.chain, g.Ts), F_c, g.Ts)
+        F_frame, F_head, F_sub = (g.F_ext0 + (0.0 if panhead else a_mean) + d,
+                                  F - a_mean if panhead else F, -a_mean if panhead else 0.0)
+        gam_sub = mdl.sub_column(g.chain, g.Ts)
+        u_prm = ca.vertcat(F_frame, F_head)
     else:
-        if g.actuator.location == "frame":
-            u_prm = ca.vertcat(g.F_ext0 + a_mean + d, F)
-        else:
-            u_prm = ca.vertcat(g.F_ext0 - a_mean + d, F - a_mean)
-        x_next = prm_advance()(ca.vertcat(*x), u_prm, ca.DM(Phi), ca.DM(Gam), F_c, g.Ts)
+        u_prm = (ca.vertcat(g.F_ext0 - a_mean + d, F - a_mean) if panhead
+                 else ca.vertcat(g.F_ext0 + a_mean + d, F))
+    if not friction:
+        # the friction-free step written as what it is, Phi x + Gamma [u; 1]: the friction's
+        # closed form with F_c = 0 has the right value but, at a rest state where the frame's
+        # free displacement is exactly 0, a wrong derivative (fmin/fmax ties: 1/4 of a
+        # stuck frame), so its Jacobian would depend on the rest state's round-off
+        x_next = ca.DM(Phi) @ ca.vertcat(*x) + ca.DM(Gam) @ ca.vertcat(u_prm, 1)
+        if g.chain is not None and panhead:
+            x_next = x_next + ca.DM(gam_sub) * F_sub
+    elif g.chain is not None:
+        x_next = mdl.chain_prediction(g.chain, ca.vertcat(*x), F_frame, F_head, F_sub, Phi, Gam,
+                                      gam_sub, mdl.friction(g.model), g.Ts)
+    else:
+        x_next = prm_advance()(ca.vertcat(*x), u_prm, ca.DM(Phi), ca.DM(Gam),
+                               mdl.friction(g.model), g.Ts)
     state_next = ca.vertcat(x_next, d, a_next, u, buf[:nb - 1], z_next, f_lp_next,
                             *psi_next, u, F_ref)
     return ca.Function("ctrl_update", [state, meas, line], [state_next, u],

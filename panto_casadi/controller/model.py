@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Union
 
 import casadi as ca
 import numpy as np
@@ -35,7 +34,7 @@ from ..simulation.chain_step import static_state as chain_static_state
 from ..simulation.prm_step import coulomb_step, gauss_legendre, prm_transition
 
 #: What a controller can be designed on.
-Model = Union[PRMParams, Chain]
+Model = PRMParams | Chain
 
 #: The PRM's parameters varied in the robustness checks (F_c is left out: the checks are on
 #: the friction-free linear loop).
@@ -185,11 +184,12 @@ def static(model: Model, F_ref: float) -> tuple[np.ndarray, float]:
 
 
 def chain_prediction(chain: Chain, x, F_frame, F, F_sub, Phi, Gam, gam_sub, F_c, Ts):
-    """One step of the chain's own scheme with its friction: ``chain_advance`` for the held
-    forces F_frame (up on the lowest mass) and F (contact, down on the panhead), and F_sub up
-    on mass 1 (an active panhead's reaction), with the dry friction F_c [N] on the lowest mass, through ``gam_sub`` before the friction's
-    closed-form solve (:func:`~panto_casadi.simulation.prm_step.coulomb_step`, the step
-    ``chain_advance`` is made of)."""
+    """One step of the chain's own scheme with the dry friction F_c [N] on the lowest mass:
+    ``chain_advance`` for the held forces F_frame (up on the lowest mass) and F (contact, down
+    on the panhead), and F_sub up on mass 1 (an active panhead's reaction) through
+    ``gam_sub`` before the friction's closed-form solve
+    (:func:`~panto_casadi.simulation.prm_step.coulomb_step`, the step ``chain_advance`` is
+    made of)."""
     n = chain.n
     if isinstance(F_sub, (int, float)) and F_sub == 0:
         return chain_advance(n)(x, ca.vertcat(F_frame, F), ca.DM(Phi), ca.DM(Gam), F_c, Ts)

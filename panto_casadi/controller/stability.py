@@ -19,7 +19,6 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ..simulation.prm_step import gauss_legendre
 from . import model as mdl
 from .design import ControllerDesign, actuator_coefficients, delay_samples
 from .law import ctrl_line, ctrl_update, initial_state
@@ -68,9 +67,9 @@ def loop_with_disturbance(design: ControllerDesign, plant: mdl.Model | None = No
     """(A, b, c, e, h, c_d) of the loop broken at the command with the contact-force
     disturbance f_d (what the line adds to the spring's force k dy2: the stiffness varying
     over the span, the wire's waves): s[k+1] = A s + b u_plant + e f_d, u_ctrl = c s + c_d f_d,
-    F - F_ref = h s + f_d, for a plant (default: the design's PRM with F_c = 0 and the
-    design's k0 and actuator; a PRM or a chain, whichever the design is). ``controller``: :func:`controller_matrices` if already
-    computed for this design and ``line``."""
+    F - F_ref = h s + f_d, for a plant (default: the design's PRM, or chain, with F_c = 0 and
+    the design's k0 and actuator; a PRM or a chain either way). ``controller``:
+    :func:`controller_matrices` if already computed for this design and ``line``."""
     g = design
     Ts = g.Ts
     plant = (plant or mdl.without_friction(g.model))

@@ -34,19 +34,22 @@ def summary(res, name: str, result_path) -> str:
     g, stab = res.design, res.stability
     worst = stab["worst_spectral_radius_pm20"]
     k_lo, k_hi = stab["stiffness_range_N_per_m"]
-    lines = [f"controller for {name}: designed on the PRM of {result_path}, contact stiffness "
+    what = "PRM" if g.chain is None else f"{g.chain.n}-mass chain"
+    lines = [f"controller for {name}: designed on the {what} of {result_path}, contact stiffness "
              f"{g.k0:.0f} N/m, delay {g.delay_steps} samples at {1 / g.Ts:g} Hz, law "
              f"{g.options.law}, speed gate v/L >= {g.options.on_span_hz:g} Hz; ctrl_step "
              f"{res.timing['median_ns']:.0f} ns, ctrl_set_line {res.timing['set_line_ns']:.0f} ns",
              f"  closed loop on the design model: spectral radius "
-             f"{stab['nominal_spectral_radius']:.6f}; PRM off by +-20 % (64 corners, k "
+             f"{stab['nominal_spectral_radius']:.6f}; {what} off by +-20 % "
+             f"({stab.get('corners', 64)} corners, k "
              f"{k_lo:.0f} and {k_hi:.0f} N/m): worst {worst:.6f}"
              f" ({'stable' if worst < 1 else 'UNSTABLE'})"]
     by_plant: dict[tuple[str, str], list[dict]] = {}
     for r in res.runs:
         by_plant.setdefault((r.plant, r.actuator), []).append(r.entry)
     for (plant, actuator), entries in by_plant.items():
-        who = f"PAM of {name}" if plant == "pam" else "reference pantograph"
+        who = {"pam": f"PAM of {name}", "chain": f"{what} of {name} (the identified model "
+               "as the plant)"}.get(plant, "reference pantograph")
         lines.append(passive_active_table(
             f"{who}, {actuator} actuator, passive -> active (EN 50318 statistics over the "
             "analysis section)", entries))
@@ -57,8 +60,9 @@ def summary(res, name: str, result_path) -> str:
 
 def sensitivity_table(rows: list[dict]) -> str:
     """The sensitivity check per speed (control.json's "sensitivity")."""
-    out = ["sensitivity |S| at the line's harmonics n v/L <= 20 Hz (friction-free PRM on a "
-           "spring; PRM +-20 %: 64 corners x 2 stiffnesses)",
+    corners = rows[0]["corners"] // 2 if rows else 64
+    out = ["sensitivity |S| at the line's harmonics n v/L <= 20 Hz (friction-free model on a "
+           f"spring; model +-20 %: {corners} corners x 2 stiffnesses)",
            f"  {'speed':>9}{'v/L [Hz]':>10}{'gate':>6}{'nominal max':>13}{'at [Hz]':>9}"
            f"{'+-20 % max':>12}{'at [Hz]':>9}{'unstable':>10}"]
     nan = float("nan")
