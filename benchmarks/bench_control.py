@@ -7,6 +7,7 @@ measurements move, so nothing is hoisted). For scale, the same step through ctyp
 closed-loop simulation calls every 1 ms sample) and in Python (:mod:`.law`).
 
     python benchmarks/bench_control.py [--result results/dsa150/result.json] [--calls 200000]
+                                       [--law lqr|harmonic]
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from panto_casadi.controller import c_code
 from panto_casadi.controller.design import design
 from panto_casadi.controller.law import PyController
+from panto_casadi.controller.options import LAWS, DesignOptions
 from panto_casadi.models.prm import PRMParams
 from panto_casadi.results import read_prm
 
@@ -42,9 +44,10 @@ def main() -> None:
     ap.add_argument("--result", type=Path, default=Path("results/dsa150/result.json"))
     ap.add_argument("--calls", type=int, default=200000)
     ap.add_argument("--reps", type=int, default=7)
+    ap.add_argument("--law", choices=LAWS, default="lqr")
     args = ap.parse_args()
     prm = read_prm(args.result) if args.result.is_file() else TABLE2
-    g = design(prm, 100.0)
+    g = design(prm, 100.0, options=DesignOptions(law=args.law))
     with tempfile.TemporaryDirectory() as tmp:
         cdir = Path(tmp) / "c"
         c_code.write(g, cdir)
@@ -59,7 +62,8 @@ def main() -> None:
         py.set_line(160 / 3.6, 60.0, 6.25)
         ns_py = _per_call(py.step, meas, 2000)
     print(f"PRM {'of ' + str(args.result) if args.result.is_file() else 'of Table 2'}; "
-          f"{g.n_xi} law states, delay {g.delay_steps} samples")
+          f"{args.law} law, {g.n_xi} law states, {2 * g.n_harmonics} phasor states, delay "
+          f"{g.delay_steps} samples")
     print(f"ctrl_step in C   median {c['median_ns']:8.1f} ns (min {c['min_ns']:.1f}, "
           f"{c['reps']} x {c['calls']} calls); target <= {TARGET_NS:.0f} ns: "
           f"{'met' if c['median_ns'] <= TARGET_NS else 'NOT met'}")

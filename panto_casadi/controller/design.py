@@ -108,6 +108,9 @@ class ControllerDesign:
     f_d. The law adds u_j = Re(G(f_j) psi_j), psi_j f_d's phasor at harmonic j."""
     P_inv: np.ndarray = None
     """1 / P on the grid (the force-error form of the harmonic law)."""
+    c_w: float = 0.0
+    """Dashpot of the design model's line [N s/m] (``DesignOptions.wire_damping_Ns_per_m``):
+    F - F_ref = k0 dy2 + c_w dy2' + f_d."""
     chain: Chain | None = None
     """The N-mass chain the controller is designed on when it is not the PRM (a three-mass
     fit, :mod:`.model`: the frame is the lowest mass, y1 its displacement); None: :attr:`prm`."""
@@ -163,21 +166,27 @@ def delay_samples(delay_s: float, Ts: float) -> int:
     return int(round(delay_s / Ts))
 
 
-def coupled_prm(prm: mdl.Model, k0: float, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+def coupled_prm(prm: mdl.Model, k0: float, Ts: float,
+                c_w: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(Phi_k, Gamma_k): the friction-free model (PRM 4x4, or an N-mass chain 2N x 2N) with a
-    spring k0 [N/m] from the panhead to the (still) wire, in deviations, inputs [force on the
-    frame, contact-force disturbance f_d, force up on the mass below the panhead] held over
-    Ts."""
+    spring k0 [N/m] (and a dashpot c_w [N s/m]) from the panhead to the (still) wire, in
+    deviations, inputs [force on the frame, contact-force disturbance f_d, force up on the
+    mass below the panhead] held over Ts."""
     A, B = mdl.continuous(prm)
-    i_head = mdl.layout(prm).i_head
+    lay = mdl.layout(prm)
     e2 = np.zeros((1, A.shape[0]))
-    e2[0, i_head] = 1.0
+    e2[0, lay.i_head] = 1.0
     Ak = A + k0 * B[:, 1:2] @ e2  # F_y - F_ref = k0 dy2 + f_d pushes the panhead down
+    if c_w:
+        e2v = np.zeros((1, A.shape[0]))
+        e2v[0, lay.n_q + lay.i_head] = 1.0
+        Ak = Ak + c_w * B[:, 1:2] @ e2v
     return mdl.discretize(prm, Ak, B, Ts)
 
 
 def design_model(prm: mdl.Model, k0: float, Ts: float, D: int, alpha: float, c_a: float,
-                 rho_d: float, rho_f: float, beta: float, location: str = "frame"):
+                 rho_d: float, rho_f: float, beta: float, location: str = "frame",
+                 c_w: float = 0.0):
     """(A, B, C) of the LQR design model: xi[k+1] = A xi + B u; C's rows give F - F_ref, z,
     f_lp and u[k-1]. State order [dx (n_x: 4 for the PRM), d, a, buffer (max(D, 1)), z, f_d,
     f_lp]: the buffer holds the last commands, newest first (with D = 0 only u[k-1], for the
@@ -188,7 +197,7 @@ def design_model(prm: mdl.Model, k0: float, Ts: float, D: int, alpha: float, c_a
     n = nx + 5 + nb
     i_d, i_a, i_b = nx, nx + 1, nx + 2
     i_z, i_f, i_l = nx + 2 + nb, nx + 3 + nb, nx + 4 + nb
-    Phi, Gam = coupled_prm(prm, k0, Ts)
+    Phi, Gam = coupled_prm(prm, k0, Ts, c_w)
     # the actuator's force: up on the frame, or up on the panhead and down on the mass below
     # it (for the PRM that mass is the frame: Gamma's columns 2 and 0 are the same)
     g_u = Gam[:, 0] if location == "frame" else -(Gam[:, 0 if not mdl.is_chain(prm) else 2]
@@ -217,6 +226,7 @@ def design_model(prm: mdl.Model, k0: float, Ts: float, D: int, alpha: float, c_a
         A[i_b + j, i_b + j - 1] = 1.0
     C = np.zeros((4, n))
     C[0, lay.i_head] = k0
+    C[0, lay.n_q + lay.i_head] += c_w
     C[0, i_f] = 1.0
     C[1, i_z] = 1.0
     C[2, i_l] = 1.0
@@ -275,7 +285,9 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
     rho_d = math.exp(-Ts / options.frame_force_time_s)
     rho_f = math.exp(-Ts / options.disturbance_time_s)
     beta = math.exp(-2 * math.pi * options.force_filter_hz * Ts)
-    A, B, C = design_model(prm, k0, Ts, D, alpha, c_a, rho_d, rho_f, beta, actuator.location)
+    c_w = options.wire_damping_Ns_per_m
+    A, B, C = design_model(prm, k0, Ts, D, alpha, c_a, rho_d, rho_f, beta, actuator.location,
+                           c_w)
     o = options
     if o.law == "harmonic":
         # the harmonic law's LQR only damps (the panhead mode through its relative velocity,
@@ -306,6 +318,6 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
     return ControllerDesign(
         prm=None if chain else prm, chain=chain, F_ref=float(F_ref), F_ext0=F_ext0,
         y2_static=float(x_s[lay.i_head]), Ts=Ts, delay_steps=D,
-        alpha=alpha, c_a=c_a, beta=beta, k0=float(k0), L=L, K=K, u_max=actuator.force_limit_N,
+        alpha=alpha, c_a=c_a, beta=beta, k0=float(k0), c_w=float(c_w), L=L, K=K, u_max=actuator.force_limit_N,
         du_max=actuator.rate_limit_N_per_s * Ts, actuator=actuator, sensor=sensor,
         options=options, G_freqs_hz=G_f, G=G, P_inv=P_inv)

@@ -177,6 +177,8 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     d = dp + L[nx] * e
     f = F - F_ref
     f_d = f - g.k0 * (x[lay.i_head] - g.y2_static)
+    if g.c_w:
+        f_d = f_d - g.c_w * x[lay.n_q + lay.i_head]  # the line's dashpot (design.c_w)
     # the LQR law (with the harmonic law: its damping part only)
     if g.chain is None:
         dx = [x[0], x[1] - g.y2_static, x[2], x[3]]

@@ -104,6 +104,12 @@ class DesignOptions:
     the catenary's mean static elasticity over a central span when a catenary is given, else
     3000 N/m. The line's stiffness varies about it (2000 to 4900 N/m on the EN 50318 line);
     that variation is the disturbance."""
+    wire_damping_Ns_per_m: float = 0.0
+    """A dashpot from the panhead to the ground beside the spring of the design model's line
+    [N s/m]. A tensioned wire's point impedance is 2 sqrt(T rho) (force per velocity, the
+    same for a load moving slower than the wave speed): 329 N s/m for the EN 50318 contact
+    wire (20 kN, 1.35 kg/m). At 12.8 Hz that is 26 000 N/m, ten times the static contact
+    stiffness, and measured so on the FE line (the README); 0: the line as a spring only."""
     weight_force: float = 1.0
     """LQR weight on the low-passed contact-force error f_lp^2 per sample [1/N^2] (only the
     band the delayed, lagged actuator can reach is weighted, see ``force_filter_hz``)."""
@@ -188,7 +194,7 @@ class DesignOptions:
                                "disturbance_time_s", "frame_force_time_s", "force_filter_hz",
                                "adapt_time_s", "harmonic_f_max_hz", "harmonic_gain_max",
                                "harmonic_inner_input_weight"),
-               nonnegative=("weight_force", "weight_integral", "frame_force_noise_N",
+               nonnegative=("wire_damping_Ns_per_m", "weight_force", "weight_integral", "frame_force_noise_N",
                             "weight_rate", "weight_panhead", "n_harmonics", "on_span_hz",
                             "n_dropper_harmonics", "harmonic_f_min_hz"),
                choices={"law": LAWS, "harmonic_error": ("force", "disturbance")})

@@ -24,7 +24,7 @@ from .design import ControllerDesign, actuator_coefficients, delay_samples
 from .law import ctrl_line, ctrl_update, initial_state
 
 
-def _plant(prm: mdl.Model, k: float, m_w: float, Ts: float):
+def _plant(prm: mdl.Model, k: float, m_w: float, Ts: float, c_w: float = 0.0):
     """(Phi, Gamma, c_F, layout) of the plant in deviations: inputs [force on the frame,
     force down on the panhead, force up on the mass below the panhead] (Gamma n_x x 3; the
     contact-force disturbance f_d enters through the second), F = c_F x + f_d."""
@@ -33,10 +33,12 @@ def _plant(prm: mdl.Model, k: float, m_w: float, Ts: float):
     A, B = mdl.continuous(p)
     Ak = A.copy()
     Ak[:, lay.i_head] += k * B[:, 1]
+    Ak[:, lay.n_q + lay.i_head] += c_w * B[:, 1]
     Phi, Gam = mdl.discretize(p, Ak, B, Ts)
     # measured force: k dy2 + m_w dy2'' (the wire mass's inertia is felt by the load cells)
     c_F = np.zeros(lay.n_x)
     c_F[lay.i_head] = k
+    c_F[lay.n_q + lay.i_head] += c_w
     c_F += m_w * Ak[lay.n_q + lay.i_head, :]
     return Phi, Gam, c_F, lay
 
@@ -63,22 +65,24 @@ def controller_matrices(design: ControllerDesign, line=None):
 
 def loop_with_disturbance(design: ControllerDesign, plant: mdl.Model | None = None,
                           k: float | None = None, m_w: float = 0.0, lag_s: float | None = None,
-                          delay_s: float | None = None, line=None, controller=None):
+                          delay_s: float | None = None, line=None, controller=None,
+                          c_w: float | None = None):
     """(A, b, c, e, h, c_d) of the loop broken at the command with the contact-force
     disturbance f_d (what the line adds to the spring's force k dy2: the stiffness varying
     over the span, the wire's waves): s[k+1] = A s + b u_plant + e f_d, u_ctrl = c s + c_d f_d,
     F - F_ref = h s + f_d, for a plant (default: the design's PRM, or chain, with F_c = 0 and
-    the design's k0 and actuator; a PRM or a chain either way). ``controller``:
+    the design's k0, c_w and actuator; a PRM or a chain either way). ``controller``:
     :func:`controller_matrices` if already computed for this design and ``line``."""
     g = design
     Ts = g.Ts
     plant = (plant or mdl.without_friction(g.model))
     k = g.k0 if k is None else k
+    c_w = g.c_w if c_w is None else c_w
     lag_s = g.actuator.lag_s if lag_s is None else lag_s
     delay_s = g.actuator.delay_s if delay_s is None else delay_s
     Dp = delay_samples(delay_s, Ts)
     alpha_p, c_p = actuator_coefficients(lag_s, Ts)
-    Phi_p, gam_p, c_F, lay = _plant(plant, k, m_w, Ts)
+    Phi_p, gam_p, c_F, lay = _plant(plant, k, m_w, Ts, c_w)
     i_sub_col = 2 if mdl.is_chain(plant) else 0
     g_u = (gam_p[:, 0] if g.actuator.location == "frame"
            else -(gam_p[:, i_sub_col] + gam_p[:, 1]))
