@@ -34,7 +34,13 @@ from .controller import c_code, stability
 from .controller import model as mdl
 from .controller.closed_loop import ControlledPantograph, Pair, run_pair
 from .controller.design import ControllerDesign, design
-from .controller.options import ActuatorOptions, DesignOptions, SensorOptions, panhead_actuator
+from .controller.options import (
+    ActuatorOptions,
+    DesignOptions,
+    SensorOptions,
+    panhead_actuator,
+    panhead_design,
+)
 from .controller.plants import ActuatedChainPantograph
 from .errors import InputError
 from .models.chain import Chain
@@ -145,6 +151,14 @@ def _corners(g: ControllerDesign):
     for signs in itertools.product((0.8, 1.2), repeat=len(names)):
         factors = dict(zip(names, signs))
         yield factors, mdl.scaled(p0, factors)
+
+
+def wire_impedance(case) -> float:
+    """The contact wire's point impedance 2 sqrt(T rho) [N s/m]: the force per velocity a
+    tensioned string opposes to a point load, standing or moving slower than its wave speed
+    (329 N s/m on the EN 50318 line)."""
+    cw = case.catenary.contact_wire
+    return 2.0 * math.sqrt(cw.tension * cw.linear_density)
 
 
 def contact_stiffness(case, model) -> tuple[float, float, float]:
@@ -351,7 +365,9 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
         F_ref = case.pantograph.static_force
         line = (ref_speed / 3.6, span, dropper)
         for act in (actuator, panhead):
-            g_a = design(ref, F_ref, act, sensor, options, contact_stiffness=k_mean)
+            opt_a = (options if act.location == "frame"
+                     else panhead_design(options, wire_impedance(case)))
+            g_a = design(ref, F_ref, act, sensor, opt_a, contact_stiffness=k_mean)
             stab_a = stability_summary(g_a, k_range)
             sub = build_dir / ("reference" if act.location == "frame" else "reference_panhead")
             lib_a = sub / c_code.LIBRARY

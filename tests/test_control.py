@@ -11,15 +11,19 @@ import math
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from prm_reference import TABLE2
 from scipy.linalg import expm
 
+from panto_casadi.catenary import config as catenary_config
 from panto_casadi.catenary.coupling import solve_contact
+from panto_casadi.catenary.model import build_model
 from panto_casadi.catenary.pantographs import (
     ActuatedPRMPantograph,
     PAMPantograph,
     PRMPantograph,
 )
+from panto_casadi.catenary.solver import simulate
 from panto_casadi.catenary.stats import lowpass
 from panto_casadi.compiled import compiler
 from panto_casadi.controller import c_code, stability
@@ -30,6 +34,7 @@ from panto_casadi.controller.law import PyController
 from panto_casadi.controller.options import ActuatorOptions, DesignOptions, SensorOptions
 from panto_casadi.models import steady
 from panto_casadi.models.prm import PRMParams
+from panto_casadi.pipeline_control import contact_stiffness, reference_prm, wire_impedance
 
 PRM = PRMParams(**dataclasses.asdict(TABLE2))
 F0 = 100.0
@@ -449,3 +454,65 @@ def test_the_harmonic_law_in_c_is_the_function_python_evaluates(tmp_path):
     u_py = np.array([py.step(m) for m in meas])
     assert np.max(np.abs(u_c - u_py)) <= 1e-12 * max(1.0, np.max(np.abs(u_py)))
     assert np.max(np.abs(u_py)) > 1.0
+
+
+class _Injected(ActuatedPRMPantograph):
+    """The PRM with a sinusoidal panhead force amp sin(2 pi f t) (open loop)."""
+
+    def __init__(self, prm, F, amp, f):
+        self.amp, self.f, self.t = amp, f, 0.0
+        super().__init__(prm, F, location="panhead")
+
+    def start(self, F):
+        super().start(F)
+        self.t = 0.0
+
+    def trial(self, F, dt):
+        self.actuator_force = self.amp * math.sin(2 * math.pi * self.f * (self.t + 0.5 * dt))
+        self._h = dt
+        return super().trial(F, dt)
+
+    def commit(self):
+        super().commit()
+        self.t += self._h
+
+
+def _open_loop_authority(prm, k0, c_w, f):
+    """|dF / u| of a panhead force u on the PRM pressed on a spring k0 [N/m] with a dashpot
+    c_w [N s/m] (the contact force k0 z + c_w z'), written out here."""
+    s = 2j * math.pi * f
+    kd, ka = 1 / prm.K_d, 1 / prm.K_c
+    Z = np.array([[prm.m_b * s * s + prm.D_d * s + kd + k0 + c_w * s, -(prm.D_d * s + kd)],
+                  [-(prm.D_d * s + kd), prm.m_a * s * s + (prm.D_d + prm.D_c) * s + kd + ka]])
+    z = np.linalg.solve(Z, [1.0, -1.0])
+    return abs((k0 + c_w * s) * z[0])
+
+
+def test_the_wire_resists_the_active_panhead_as_a_dashpot_not_as_its_static_spring():
+    """On the FE line at 300 km/h, a 10 N panhead force at 5 and 12.8 Hz (the dropper passing)
+    moves the filtered contact force (the difference of the runs with and without it) as the
+    design model with the wire's point impedance 2 sqrt(T rho) predicts, within 25 %, not as
+    the static contact stiffness alone does (12.8 Hz: 0.07 N/N, several times too little)."""
+    case = catenary_config.with_spans(
+        catenary_config.load(ROOT / "configs" / "catenary_en50318.yaml"), 4)
+    case = dataclasses.replace(case, numerics=dataclasses.replace(
+        case.numerics, element_length=1.0, time_step=1e-3))
+    model = build_model(case.catenary, 1.0)
+    ref, F_ref = reference_prm(case), case.pantograph.static_force
+    k0, c_w = contact_stiffness(case, model)[0], wire_impedance(case)
+    assert c_w == pytest.approx(2 * math.sqrt(20000 * 1.35))
+    base = simulate(case, _Injected(ref, F_ref, 0.0, 1.0), 300.0, model=model)
+    lo, hi = base.section
+    for f in (5.0, 12.8):
+        r = simulate(case, _Injected(ref, F_ref, 10.0, f), 300.0, model=model)
+        sel = ((r.x >= lo) & (r.x <= hi) & ~np.asarray(r.contact_lost, bool)
+               & ~np.asarray(base.contact_lost, bool))
+        t = r.t[sel]
+        E = np.column_stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)])
+        coef, *_ = np.linalg.lstsq(E, (r.force_filtered - base.force_filtered)[sel], rcond=None)
+        measured = np.hypot(*coef) / 10.0
+        with_dashpot = _open_loop_authority(ref, k0, c_w, f)
+        spring_only = _open_loop_authority(ref, k0, 0.0, f)
+        assert measured == pytest.approx(with_dashpot, rel=0.25), (f, measured, with_dashpot)
+        if f > 10:
+            assert spring_only < 0.25 * measured, (f, measured, spring_only)

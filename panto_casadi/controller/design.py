@@ -318,6 +318,7 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
     return ControllerDesign(
         prm=None if chain else prm, chain=chain, F_ref=float(F_ref), F_ext0=F_ext0,
         y2_static=float(x_s[lay.i_head]), Ts=Ts, delay_steps=D,
-        alpha=alpha, c_a=c_a, beta=beta, k0=float(k0), c_w=float(c_w), L=L, K=K, u_max=actuator.force_limit_N,
+        alpha=alpha, c_a=c_a, beta=beta, k0=float(k0), c_w=float(c_w), L=L, K=K,
+        u_max=actuator.force_limit_N,
         du_max=actuator.rate_limit_N_per_s * Ts, actuator=actuator, sensor=sensor,
         options=options, G_freqs_hz=G_f, G=G, P_inv=P_inv)

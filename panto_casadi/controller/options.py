@@ -7,6 +7,7 @@ option (:data:`OPTION_NAMES`) or, for the design weights, by class and field.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, fields
 
@@ -194,7 +195,8 @@ class DesignOptions:
                                "disturbance_time_s", "frame_force_time_s", "force_filter_hz",
                                "adapt_time_s", "harmonic_f_max_hz", "harmonic_gain_max",
                                "harmonic_inner_input_weight"),
-               nonnegative=("wire_damping_Ns_per_m", "weight_force", "weight_integral", "frame_force_noise_N",
+               nonnegative=("wire_damping_Ns_per_m", "weight_force", "weight_integral",
+                            "frame_force_noise_N",
                             "weight_rate", "weight_panhead", "n_harmonics", "on_span_hz",
                             "n_dropper_harmonics", "harmonic_f_min_hz"),
                choices={"law": LAWS, "harmonic_error": ("force", "disturbance")})
@@ -203,3 +205,15 @@ class DesignOptions:
         if self.weight_force == 0 and self.weight_integral == 0:
             raise InputError("DesignOptions.weight_force, weight_integral: at least one must "
                              "be > 0")
+
+
+def panhead_design(options: DesignOptions, wire_damping_Ns_per_m: float) -> DesignOptions:
+    """The active panhead's design: ``options`` with the line's wire impedance as the design
+    model's dashpot (``wire_damping_Ns_per_m``, 2 sqrt(T rho) of the contact wire) and the
+    force error weighted up to 20 Hz, the band the 2 ms actuator reaches (force_filter_hz 20,
+    weight_force 100, weight_input 3). Chosen on the closed loop, not derived: on the 6-span
+    EN 50318 line at 300 km/h sigma falls by 10-20 % for weight_force 30-1000 with the
+    dashpot, 6 % with these weights on the spring alone, and the frame actuator's weights with
+    the dashpot leave it unchanged (see the README)."""
+    return dataclasses.replace(options, wire_damping_Ns_per_m=float(wire_damping_Ns_per_m),
+                               force_filter_hz=20.0, weight_force=100.0, weight_input=3.0)
