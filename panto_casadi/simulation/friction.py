@@ -234,22 +234,30 @@ def build_step(
     sym = ca.SX.sym if inline else ca.MX.sym
     q0, v0, phi0 = (sym(s, n) for s in ("q", "v", "phi"))
     u0, h0 = sym("u", u.numel()), sym("h")
-    p = ca.fmin(1 - phi_margin, ca.fmax(-(1 - phi_margin), phi0))
-    wk = v0
-    # a, b: central-path slips at sigma0 for the warm-start phi, plus the previous slip. This
-    # start is well centred (products >= sigma0) but not consistent with w = a - b; Newton
-    # removes that linear mismatch (infeasible start). Starting instead from a - b = v0 exactly
-    # converged measurably worse in the tests of this scheme (residuals 10-100x larger).
-    ak = sigma0 / (1 + p) + ca.fmax(v0, 0)
-    bk = sigma0 / (1 - p) + ca.fmax(-v0, 0)
     ratio = sigma_min / sigma0
-    Jk = [f_J(q0, v0, u0, h0, wk, p)] if chord else []
-    for k in range(n_iter):
-        s_k = sigma0 * ratio ** min(1.0, k / max(1, n_homotopy - 1))
-        wk, p, ak, bk = newton(q0, v0, u0, h0, wk, p, ak, bk, s_k, *Jk)
-    wk, p = affine(q0, v0, u0, h0, wk, p, ak, bk, 0.0, *Jk)
-    q1 = q0 + h0 / 2 * (v0 + wk)
-    res = f_res(q0, v0, u0, h0, wk, p)
+
+    def warm_phi(phi0):
+        return ca.fmin(1 - phi_margin, ca.fmax(-(1 - phi_margin), phi0))
+
+    def interior_point(q0, v0, phi0, u0, h0, Jk):
+        """(q1, v1, phi1, res) of the interior-point iteration; Jk: [the smooth Jacobian at
+        the warm start] with chord, else []."""
+        p = warm_phi(phi0)
+        wk = v0
+        # a, b: central-path slips at sigma0 for the warm-start phi, plus the previous slip.
+        # This start is well centred (products >= sigma0) but not consistent with w = a - b;
+        # Newton removes that linear mismatch (infeasible start). Starting instead from
+        # a - b = v0 exactly converged measurably worse in the tests of this scheme
+        # (residuals 10-100x larger).
+        ak = sigma0 / (1 + p) + ca.fmax(v0, 0)
+        bk = sigma0 / (1 - p) + ca.fmax(-v0, 0)
+        for k in range(n_iter):
+            s_k = sigma0 * ratio ** min(1.0, k / max(1, n_homotopy - 1))
+            wk, p, ak, bk = newton(q0, v0, u0, h0, wk, p, ak, bk, s_k, *Jk)
+        wk, p = affine(q0, v0, u0, h0, wk, p, ak, bk, 0.0, *Jk)
+        return q0 + h0 / 2 * (v0 + wk), wk, p, f_res(q0, v0, u0, h0, wk, p)
+
+    Jk = [f_J(q0, v0, u0, h0, v0, warm_phi(phi0))] if chord else []
     if predictor and chord and not inline:
         has_mu = f_mu0(q0, u0) > 0
         stuck = has_mu * (ca.fabs(v0) <= v_stick)
@@ -261,10 +269,22 @@ def build_step(
         slip_ok = ca.logic_or(1 - has_mu, wp * v0 > 0)
         consistent = ca.if_else(stuck, ca.fabs(pp) <= 1, slip_ok)
         ok = ca.logic_and(ca.mmin(consistent) > 0, res_p <= 1e-11)
-        q1p = q0 + h0 / 2 * (v0 + wp)
-        # short-circuit: the interior-point branch is evaluated only when the pattern fails
-        out = ca.if_else(ok, ca.vertcat(q1p, wp, pp, res_p), ca.vertcat(q1, wk, p, res), True)
+        predicted = ca.vertcat(q0 + h0 / 2 * (v0 + wp), wp, pp, res_p)
+        # A switch between two Functions of the same inputs: the predicted step, passed in
+        # (not recomputed: an if_else of the two expressions would evaluate the predictor
+        # again inside its branch), and the interior-point iteration, evaluated only when the
+        # pattern fails, on the Jacobian already computed.
+        ins = [ca.MX.sym(s, n) for s in ("q", "v", "phi")] + [
+            ca.MX.sym("u", u.numel()), ca.MX.sym("h"), ca.MX.sym("J", n, n),
+            ca.MX.sym("predicted", 3 * n + 1)]
+        f_ip = ca.Function("interior_point", ins,
+                           [ca.vertcat(*interior_point(*ins[:5], [ins[5]]))])
+        f_take = ca.Function("predicted", ins, [ins[6]])
+        switch = ca.Function.conditional("pattern_switch", [f_ip], f_take)
+        out = switch(ok, q0, v0, phi0, u0, h0, Jk[0], predicted)  # 0: f_ip, 1: f_take
         q1, wk, p, res = out[:n], out[n:2 * n], out[2 * n:3 * n], out[3 * n]
+    else:
+        q1, wk, p, res = interior_point(q0, v0, phi0, u0, h0, Jk)
     return ca.Function(
         name,
         [q0, v0, phi0, u0, h0],
