@@ -298,3 +298,22 @@ def test_pattern_predictor_equals_the_interior_point_step():
     assert np.all(dv[~conv] <= 10 * RES[0, ~conv])
     assert b[3].max() <= max(1e-11, RES.max())  # the same residual bound as the iteration
     assert np.any(b[1] != V)  # the predictor was taken (stuck steps end at exactly 0)
+
+
+def test_pattern_predictor_is_evaluated_once_per_step():
+    # The switch between the predicted step and the interior-point iteration must take the
+    # predictor's results as inputs: an if_else of the two expressions evaluates the predictor
+    # a second time inside its branch (twice the cost of a predicted step). In the generated C
+    # every call of a sub-Function carries a comment "= name(...)": the predictor's chord
+    # iteration is called n_predict times, the smooth Jacobian once (shared with the
+    # interior-point branch), the residual twice (predictor's check; interior point's).
+    q, v, u = ca.SX.sym("q", 2), ca.SX.sym("v", 2), ca.SX.sym("u", 1)
+    M = ca.vertcat(ca.horzcat(2.0 + ca.cos(q[1]), 0.3), ca.horzcat(0.3, 1.0))
+    F = ca.vertcat(-9.81 * ca.sin(q[0]) + u[0], -40 * q[1] - 0.02 * v[1])
+    step = build_step(q, v, u, M, F, ca.vertcat(3.0, 2.0), inline=False, n_predict=2)
+    gen = ca.CodeGenerator("count.c")
+    gen.add(step)
+    code = gen.dump()
+    assert code.count("= predict(") == 2
+    assert code.count("= smooth_jacobian(") == 1
+    assert code.count("= res(") == 2
