@@ -1,8 +1,11 @@
 """Benchmark: 20 s of the default PAM step response at 1 ms (20 000 implicit-midpoint steps with
 complementarity friction). Target: <= 0.2 s for the simulation on a 2-core machine (issue #20).
 
-Prints the median over several runs of the compiled simulator, the one-off build and JIT
-compile time, and one run in CasADi's virtual machine for comparison.
+Prints the median over several runs of the compiled simulator (process CPU time and the load
+average beside the wall time), the interior-point-only step interleaved with it, the one-off
+build and JIT compile time, one run in CasADi's virtual machine for comparison and, when
+valgrind is installed, callgrind's count of machine instructions per step of the generated C
+(the figure a loaded machine cannot disturb; 2,000 steps from the step's start, damped).
 
     python benchmarks/bench_pam_step.py [--runs 7] [--config configs/dsa150.yaml]
 """
@@ -11,16 +14,69 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import statistics
+import subprocess
 import tempfile
 import time
 from pathlib import Path
+
+import casadi as ca
 
 from panto_casadi import config, pipeline
 from panto_casadi.simulation.friction import build_simulator
 from panto_casadi.simulation.pam_forces import pam_step
 
 ROOT = Path(__file__).resolve().parents[1]
+
+DRIVER = r"""
+#include <stdlib.h>
+#include "pam_step.h"
+
+int main(int argc, char** argv) {
+  long n = atol(argv[1]), i;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  pam_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const casadi_real** arg = malloc(sizeof(casadi_real*) * sz_arg);
+  casadi_real** res = malloc(sizeof(casadi_real*) * sz_res);
+  casadi_int* iw = malloc(sizeof(casadi_int) * (sz_iw + 1));
+  casadi_real* w = malloc(sizeof(casadi_real) * sz_w);
+  double x[2][6] = {{Q0, Q1, 0, 0, 0, 0}}, u[2] = {FY, 1.0}, h = H, r;
+  for (i = 0; i < n; ++i) {  /* ping-pong between two state buffers: no aliasing */
+    double *a = x[i & 1], *b = x[(i + 1) & 1];
+    arg[0] = a; arg[1] = a + 2; arg[2] = a + 4; arg[3] = u; arg[4] = &h;
+    res[0] = b; res[1] = b + 2; res[2] = b + 4; res[3] = &r;
+    pam_step(arg, res, iw, w, 0);
+  }
+  return x[n & 1][0] > 10.0;  /* use the result */
+}
+"""
+
+
+def instructions_per_step(step: ca.Function, q0, f_y: float, h: float,
+                          steps: int = 2000) -> float | None:
+    """Machine instructions per call of the generated C step (gcc -O2, as the JIT compiles
+    it), counted by callgrind inside ``pam_step`` (inclusive: libm's sin/cos/atan2 too), over
+    ``steps`` steps of the damped step response; None without gcc or valgrind."""
+    if not all(shutil.which(t) for t in ("gcc", "valgrind", "callgrind_annotate")):
+        return None
+    with tempfile.TemporaryDirectory() as d:
+        gen = ca.CodeGenerator("pam_step.c", {"with_header": True})
+        gen.add(step)
+        gen.generate(d + os.sep)
+        src = DRIVER
+        for k, v in {"Q0": repr(q0[0]), "Q1": repr(q0[1]), "FY": repr(f_y), "H": repr(h)}.items():
+            src = src.replace(k, v)
+        (Path(d) / "drive.c").write_text(src)
+        subprocess.run(["gcc", "-O2", "-o", "drive", "drive.c", "pam_step.c", "-lm"], cwd=d,
+                       check=True)
+        subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=cg.out",
+                        "--toggle-collect=pam_step", "./drive", str(steps)], cwd=d,
+                       capture_output=True, check=True)
+        text = subprocess.run(["callgrind_annotate", "cg.out"], cwd=d, capture_output=True,
+                              text=True, check=True).stdout
+    total = next(line for line in text.splitlines() if "PROGRAM TOTALS" in line)
+    return float(total.split()[0].replace(",", "")) / steps
 
 
 def main() -> None:
@@ -70,6 +126,10 @@ def main() -> None:
           f"target <= 0.2 s: {'met' if med <= 0.2 else 'NOT met'}")
     print(f"  interior point every step  CPU {statistics.median(cpus_ip):.3f} s median "
           f"(min {min(cpus_ip):.3f}): the step without the stick/slip pattern predictor")
+    ir = instructions_per_step(pam_step(model), args_sim[0], args_sim[3][0], cfg.step.sample)
+    if ir is not None:
+        print(f"  generated C step          {ir:8.0f} machine instructions per step (callgrind, "
+              "libm included)")
     if not args.no_vm:
         vm = build_simulator(pam_step(model), n, jit=False)
         t0 = time.perf_counter()
