@@ -161,14 +161,26 @@ def prm_transition() -> ca.Function:
     return ca.Function("prm_transition", [p, h], [Phi, Gam], ["p", "h"], ["Phi", "Gamma"])
 
 
+def _max(a, b):
+    """max(a, b) as a select (fmax(a, b) for finite a, b, and b where a is NaN): CasADi writes
+    fmax/fmin into C as calls of libm's fmax/fmin, which gcc does not inline without
+    -ffast-math; a select compiles to a compare and a blend (prm_advance 23 -> 11 ns)."""
+    return ca.if_else(a > b, a, b)
+
+
+def _min(a, b):
+    """min(a, b) as a select (see :func:`_max`)."""
+    return ca.if_else(a < b, a, b)
+
+
 def coulomb_force(d, g, F_c):
     """(f, d_w) of one step's Coulomb friction F_c [N] on a coordinate that moves by d + g f
     over the step (d: without friction [m]; g > 0: per unit friction force [m/N]): the force
     f = clip(-d / g, -F_c, F_c) and the displacement d_w = d + g f, written as a soft threshold
     so that a stuck step gives exactly 0. Positively homogeneous: d, g scaled by the same
     s > 0 leave f and scale d_w by s."""
-    f = ca.fmin(F_c, ca.fmax(-F_c, -d / ca.fmax(g, _TINY)))
-    return f, ca.fmax(d - g * F_c, 0) + ca.fmin(d + g * F_c, 0)
+    f = _min(F_c, _max(-d / _max(g, _TINY), -F_c))
+    return f, _max(d - g * F_c, 0) + _min(d + g * F_c, 0)
 
 
 def coulomb_step(x, x_free, gam_f, F_c, h, i: int = 0):
