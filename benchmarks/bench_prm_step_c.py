@@ -5,13 +5,14 @@ The C side is timed inside a small C driver (clock_gettime around N calls, N = 1
 several repetitions, median), so no Python overhead is included; the state is fed back so that
 the calls cannot be hoisted, under a square-wave F_y (+-20 N every 0.25 s: the panhead's
 lightly damped ringing keeps the frame slipping nearly all the time) and, as a check that the
-generated code has no branch (fmin/fmax), at rest under a constant F_y (every step stuck); the
-share of stuck steps is reported for both. Beside the wall time, the
-process's CPU time and, when valgrind is installed, callgrind's count of machine instructions
-per call: the figure a loaded machine cannot disturb. (The driver's arg/res arrays hold every
-function's entries: sized for prm_advance alone, prm_transition's second output was written past
-them.) The Python side times ``Function.__call__`` per call on the same step, and also a trivial
-Function (x -> x) to show how much of it is CasADi's per-call overhead.
+generated code has no branch (the friction's clip is written as selects), at rest under a
+constant F_y (every step stuck); the share of stuck steps is reported for both. Beside the
+wall time, the process's CPU time and, when valgrind is installed, callgrind's count of
+machine instructions per call: the figure a loaded machine cannot disturb. (The driver's
+arg/res arrays hold every function's entries: sized for prm_advance alone, prm_transition's
+second output was written past them.) The Python side times ``Function.__call__`` per call on
+the same step, and also a trivial Function (x -> x) to show how much of it is CasADi's
+per-call overhead.
 
     python benchmarks/bench_prm_step_c.py [--calls 1000000] [--reps 7]
 """
@@ -185,7 +186,7 @@ def main() -> None:
           "(prm_transition once for fixed p, h)")
     print(f"  stuck steps in the loop  {100 * stuck:10.3f} %  (square wave of +-20 N on F_y)")
     print(f"  at rest, constant F_y    {crc:10.1f} ns/call CPU, {100 * stuck_rest:.3f} % stuck "
-          "(no branch in the generated code: fmin/fmax)")
+          "(no branch in the generated code: selects)")
     print(f"  CasADi from Python       {py:10.1f} ns/call  ({args.py_calls} calls per repetition)")
     print(f"    of which call overhead {ov:10.1f} ns/call  (identity Function, same call path)")
     print(f"  Function.call on DM args {dm:10.1f} ns/call  (inputs converted once beforehand)")
