@@ -5,8 +5,10 @@ The C side is timed inside a small C driver (clock_gettime around N calls, N = 1
 several repetitions, median), so no Python overhead is included; the state is fed back so that
 the calls cannot be hoisted, under a square-wave F_y (+-20 N every 0.25 s: the panhead's
 lightly damped ringing keeps the frame slipping nearly all the time) and, as a check that the
-generated code has no branch (the friction's clip is written as selects), at rest under a
-constant F_y (every step stuck); the share of stuck steps is reported for both. Beside the
+cost does not depend on the stick/slip pattern, at rest under a constant F_y (every step
+stuck) and with a pseudo-random sign of the +-20 N every step (stick and slip at random: the
+worst case for the branches gcc makes of the friction clip's selects); the share of stuck
+steps is reported for each. Beside the
 wall time, the process's CPU time and, when valgrind is installed, callgrind's count of
 machine instructions per call: the figure a loaded machine cannot disturb. (The driver's
 arg/res arrays hold every function's entries: sized for prm_advance alone, prm_transition's
@@ -54,6 +56,7 @@ int main(int argc, char** argv) {
   int reps = atoi(argv[2]);
   int fast = atoi(argv[3]);  /* 0: prm_step; 1: prm_transition once, then prm_advance */
   double amp = argc > 4 ? atof(argv[4]) : 20.0;  /* square-wave amplitude on F_y [N] */
+  int rnd = argc > 5 ? atoi(argv[5]) : 0;  /* 1: a pseudo-random sign every step */
   const double p[7] = {PVALS};
   const double h = 1e-3;
   double x[4] = {0.0, Y2, 0.0, 0.0}, u[2] = {FEXT, FY0};
@@ -77,8 +80,9 @@ int main(int argc, char** argv) {
   for (r = 0; r < reps; ++r) {
     double t0 = now(CLOCK_MONOTONIC), c0 = now(CLOCK_PROCESS_CPUTIME_ID);
     for (i = 0; i < n; ++i) {
-      /* 0.25 s square wave of +-amp on F_y (amp = 0: at rest, stuck) */
-      u[1] = FY0 + (((i / 250) & 1) ? -amp : amp);
+      /* 0.25 s square wave of +-amp on F_y (amp = 0: at rest, stuck), or a random sign */
+      int neg = rnd ? (int)((((unsigned long)i * 2654435761u) >> 7) & 1) : (int)((i / 250) & 1);
+      u[1] = FY0 + (neg ? -amp : amp);
       if (fast) prm_advance(arg, res, iw, w, 0); else prm_step(arg, res, iw, w, 0);
       stuck += (x[0] == y1_prev);
       y1_prev = x[0];
@@ -112,13 +116,15 @@ def build_driver(workdir: Path) -> Path:
     return exe
 
 
-def c_ns_per_call(exe: Path, calls: int, reps: int, fast: bool = False, amp: float = 20.0):
+def c_ns_per_call(exe: Path, calls: int, reps: int, fast: bool = False, amp: float = 20.0,
+                  random_sign: bool = False):
     """(wall, CPU, stuck share): ns per call of the generated prm_step (fast: of prm_advance
     with the transition computed once), one value per repetition, and the share of stuck steps,
-    under a square wave of +-amp [N] on F_y (0: at rest). The CPU time (the process's own
-    clock) is what a loaded machine disturbs least."""
-    out = subprocess.run([str(exe), str(calls), str(reps), str(int(fast)), repr(amp)],
-                         capture_output=True, text=True, check=True)
+    under a square wave of +-amp [N] on F_y (0: at rest; random_sign: a pseudo-random sign
+    every step). The CPU time (the process's own clock) is what a loaded machine disturbs
+    least."""
+    out = subprocess.run([str(exe), str(calls), str(reps), str(int(fast)), repr(amp),
+                          str(int(random_sign))], capture_output=True, text=True, check=True)
     vals = [float(s) for s in out.stdout.split()]
     return vals[0::2], vals[1::2], float(out.stderr.split()[0])
 
@@ -163,6 +169,7 @@ def main() -> None:
         c_ns, c_cpu, stuck = c_ns_per_call(exe, args.calls, args.reps)
         c_fast, c_fast_cpu, _ = c_ns_per_call(exe, args.calls, args.reps, fast=True)
         _, c_rest_cpu, stuck_rest = c_ns_per_call(exe, args.calls, args.reps, amp=0.0)
+        _, c_rnd_cpu, stuck_rnd = c_ns_per_call(exe, args.calls, args.reps, random_sign=True)
         ir, ir_fast = (instructions_per_call(exe, fast) for fast in (False, True))
     x0 = [0.0, y2_static_eq15(PRM.m_b, PRM.K_d, F_Y0), 0.0, 0.0]
     u0 = [F_ext_eq15(PRM.m_a, PRM.m_b, F_Y0), F_Y0 - 20.0]
@@ -172,9 +179,9 @@ def main() -> None:
     xs = ca.SX.sym("x", 4)
     ident = ca.Function("identity", [xs], [xs])
     overhead = py_ns_per_call(ident, (x0,), args.py_calls, args.reps)
-    c, cc, cf, cfc, crc, py, dm, ov = (statistics.median(v) for v in
-                                       (c_ns, c_cpu, c_fast, c_fast_cpu, c_rest_cpu, py_ns,
-                                        py_dm, overhead))
+    c, cc, cf, cfc, crc, crr, py, dm, ov = (statistics.median(v) for v in
+                                            (c_ns, c_cpu, c_fast, c_fast_cpu, c_rest_cpu,
+                                             c_rnd_cpu, py_ns, py_dm, overhead))
     with open("/proc/loadavg") as f:
         load = " ".join(f.read().split()[:3])
     irs = ("" if ir is None else f", {ir:.0f} machine instructions (callgrind)",
@@ -185,8 +192,9 @@ def main() -> None:
     print(f"  C fast path prm_advance  {cf:10.1f} ns/call wall, {cfc:.1f} ns CPU{irs[1]} "
           "(prm_transition once for fixed p, h)")
     print(f"  stuck steps in the loop  {100 * stuck:10.3f} %  (square wave of +-20 N on F_y)")
-    print(f"  at rest, constant F_y    {crc:10.1f} ns/call CPU, {100 * stuck_rest:.3f} % stuck "
-          "(no branch in the generated code: selects)")
+    print(f"  at rest, constant F_y    {crc:10.1f} ns/call CPU, {100 * stuck_rest:.3f} % stuck")
+    print(f"  random sign every step   {crr:10.1f} ns/call CPU, {100 * stuck_rnd:.3f} % stuck "
+          "(stick and slip at random: the worst case for the clip's branches)")
     print(f"  CasADi from Python       {py:10.1f} ns/call  ({args.py_calls} calls per repetition)")
     print(f"    of which call overhead {ov:10.1f} ns/call  (identity Function, same call path)")
     print(f"  Function.call on DM args {dm:10.1f} ns/call  (inputs converted once beforehand)")

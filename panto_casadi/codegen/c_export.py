@@ -72,11 +72,10 @@ PRM_CONTRACT = """\
  * [u; 1] (no numerical damping, fourth order in phase); Coulomb friction F_c on m_a as a force
  * f held over the step, whose law is imposed on the step-mean velocity w = (y1_next - y1)/h:
  * w = a + c f with c > 0, so f = clip(-a/c, -F_c, F_c) in closed form: {n_ops} operations
- * every call ({n_advance} in prm_advance; fmin/fmax, no iteration, no data-dependent loop),
- * no allocation. A stuck step
- * (|a| <= c F_c: friction can hold m_a) leaves y1 exactly unchanged; a slipping one carries
- * the full -F_c sign(w). First order in the timing of stick/slip events. The state x is all
- * a caller keeps.
+ * every call ({n_advance} in prm_advance; selects, no iteration, no
+ * data-dependent loop), no allocation. A stuck step (|a| <= c F_c: friction can hold m_a)
+ * leaves y1 exactly unchanged; a slipping one carries the full -F_c sign(w). First order in
+ * the timing of stick/slip events. The state x is all a caller keeps.
  *
  * Calling convention (CasADi generated code): every function f has
  *   int f(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);

@@ -164,7 +164,8 @@ def prm_transition() -> ca.Function:
 def _max(a, b):
     """max(a, b) as a select (fmax(a, b) for finite a, b, and b where a is NaN): CasADi writes
     fmax/fmin into C as calls of libm's fmax/fmin, which gcc does not inline without
-    -ffast-math; a select compiles to a compare and a blend (prm_advance 2.5x faster)."""
+    -ffast-math; a select is a compare and a jump (prm_advance 2.5x faster, 2x with stick
+    and slip in random order)."""
     return ca.if_else(a > b, a, b)
 
 
