@@ -62,18 +62,25 @@ def test_a_waiting_trailing_pantograph_leaves_the_leading_run_untouched(compiled
     # single pantograph's recorded before the solver took a list. After that the two interact
     # through the line (the implicit step couples every point, if only at 1e-17 of a metre
     # 50 m away at first; the contact-loss bounces of this run amplify any such difference).
-    # The compiled loop, which rounds differently from the recorded Python loop (within 1e-7 N
-    # here, tests/test_compiled_loop.py), is compared with its own single-pantograph run.
+    # Bit for bit against the single pantograph's run on this machine by the same loop (same
+    # code, same inputs); against the run recorded on another machine within 1e-9 of the static
+    # force, as the first test: another CPU's vector paths round the linear algebra differently
+    # (1.2e-9 N here on an AVX-512 machine). The compiled loop, which rounds differently from
+    # the Python loop (within 1e-7 N, tests/test_compiled_loop.py), is only compared with its
+    # own single-pantograph run.
     rec = json.loads(RECORD.read_text())["speeds"]["300.0"]
     case = ccfg.from_dict(_short())
     lead, trail = simulate_train(case, [LumpedChain.from_config(case.pantograph),
                                         LumpedChain.from_config(case.pantograph)], 300.0,
                                  offsets=[0.0, 60.0], compiled=compiled)
-    single = (simulate_train(case, [LumpedChain.from_config(case.pantograph)], 300.0,
-                             compiled=True)[0].force if compiled else np.array(rec["force_N"]))
+    single = simulate_train(case, [LumpedChain.from_config(case.pantograph)], 300.0,
+                            compiled=compiled)[0].force
     leaves = int(np.flatnonzero(trail.x > 0.0)[0])
     assert leaves == pytest.approx(60.0 / (300.0 / 3.6) / 1e-3, abs=1)
     assert np.array_equal(lead.force[:leaves + 1], single[:leaves + 1])
+    if not compiled:
+        recorded = np.array(rec["force_N"])[:leaves + 1]
+        assert np.abs(lead.force[:leaves + 1] - recorded).max() <= 1e-9 * 120.0
     assert np.all(trail.force[:leaves] == 120.0)  # at rest, pressing with its static force
     assert trail.x[-1] == pytest.approx(120.0) and np.ptp(trail.force) > 50.0
 
