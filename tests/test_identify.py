@@ -221,3 +221,18 @@ def test_input_validation(table2_refs):
         IdentifyOptions(sigmas=(1e-2, 1e-4)).validate()
     with pytest.raises(InputError, match="uniform"):
         Reference(damped.t ** 1.01, damped.y, -20.0, 100.0).validate()
+
+
+def test_stage1_keeps_only_a_feasible_stationary_stall():
+    # The rule that lets stage 1 keep an iterate IPOPT gave up on in its step computation:
+    # feasible and stationary to rounding, nothing else (a real failure still fails).
+    from panto_casadi.estimation.identify import _stalled_at_optimum
+
+    def stats(status, pr, du):
+        return {"return_status": status, "iterations": {"inf_pr": [1.0, pr], "inf_du": [1.0, du]}}
+
+    assert _stalled_at_optimum(stats("Error_In_Step_Computation", 2e-14, 6e-6))
+    assert not _stalled_at_optimum(stats("Error_In_Step_Computation", 1e-6, 6e-6))
+    assert not _stalled_at_optimum(stats("Error_In_Step_Computation", 2e-14, 1e-2))
+    assert not _stalled_at_optimum(stats("Restoration_Failed", 2e-14, 6e-6))
+    assert not _stalled_at_optimum({"return_status": "Error_In_Step_Computation"})

@@ -105,6 +105,22 @@ def _estimates(ref: Reference, fx: dict[str, float], options: IdentifyOptions) -
     return waveform_estimates(ref, fx["m_b"], fx["K_d"])
 
 
+#: Stage 1's iterate is kept when IPOPT stops in its step computation there: the dynamics
+#: hold to STALL_PR and the scaled dual infeasibility is below STALL_DU. Fitting the undamped
+#: PRM to a damped record from a guess off by a factor 3 ends so on some CPUs: the objective
+#: (~20) no longer changes in its last digits, the line search backtracks to 1e-6 and the
+#: inertia correction gives up with inf_pr 1e-14 and inf_du 6e-6.
+STALL_PR, STALL_DU = 1e-10, 1e-4
+
+
+def _stalled_at_optimum(stats: dict) -> bool:
+    if str(stats.get("return_status")) != "Error_In_Step_Computation":
+        return False
+    it = stats.get("iterations") or {}
+    pr, du = it.get("inf_pr") or [np.inf], it.get("inf_du") or [np.inf]
+    return float(pr[-1]) <= STALL_PR and float(du[-1]) <= STALL_DU
+
+
 class _Run:
     """Book-keeping of one identification: iterations, timings, progress reports."""
 
@@ -198,6 +214,11 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
                                 lbg=nlp1.lbg, ubg=nlp1.ubg)
         stage1.update(iterations=run.iterations - n_before,
                       source="undamped fit" if undamped is not None else "guess + damped fit")
+        if status not in _IPOPT_OK and _stalled_at_optimum(nlp1.cold.stats()):
+            # Stage 1 only starts stage 2, which is converged to tol on its own: an iterate
+            # on the dynamics whose gradient is down to the objective's rounding is kept.
+            stage1["note"] = f"IPOPT stopped with {status} at the optimum's rounding level"
+            status = "Solved_To_Acceptable_Level"
         if status not in _IPOPT_OK:
             stage1["wall_s"] = time.perf_counter() - t1
             return failed(f"stage 1: IPOPT returned {status}", stage1)
