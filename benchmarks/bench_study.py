@@ -27,9 +27,10 @@ import time
 from pathlib import Path
 
 from panto_casadi import config
+from panto_casadi.pipeline import run_study, run_variant
 from panto_casadi.studies import design as dm
 from panto_casadi.studies.engines import DaskEngine, LocalEngine
-from panto_casadi.studies.runner import FIELDS, run_study, run_variant
+from panto_casadi.studies.runner import FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
 

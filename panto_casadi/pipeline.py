@@ -1,7 +1,8 @@
 """The toolchain as a library: config → PAM and its operating point → step references →
 identification → validation, each a typed function returning a frozen result.
 
-Every command, benchmark and study calls these; none assembles the chain itself. Nothing here
+Every command, benchmark and study calls these; none assembles the chain itself (a study's
+variants run :func:`run_variant`, handed to the studies' runner by :func:`run_study`). Nothing here
 prints or writes files: progress goes to an optional ``log(message)`` callable.
 """
 
@@ -18,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from . import codegen, plausibility
+from . import config as config_mod
 from .analysis import frf as frf_mod
 from .analysis import heights
 from .analysis.uncertainty import Uncertainty, uncertainty
@@ -40,6 +42,8 @@ from .simulation.pam_step import StepResponse
 from .simulation.prm_step import simulate_prm
 from .studies import engines as study_engines
 from .studies import runner as study_runner
+from .studies.design import Design
+from .studies.journal import Journal
 
 Log = Callable[[str], None]
 
@@ -281,6 +285,45 @@ def export(cfg: Config, model: PRMParams | Chain, out: Path, setup: PAMSetup | N
     return codegen.export(setup, model, out, fmu=fmu, h=h, name=cfg.name or "",
                           static_force=static,
                           stop_time=cfg.step.horizon if cfg.pam is not None else 20.0, log=log)
+
+
+# --------------------------------------------------------------------------------------------
+# A design study (the study's unit of work, handed to the studies' runner)
+
+
+def run_variant(data: dict, jit: bool | None = None) -> dict:
+    """One variant's config mapping → steady state, damped and undamped steps, identification:
+    a row with the study's ``FIELDS`` (:mod:`panto_casadi.studies.runner`). Never raises for
+    a problem of the variant (a bad value, no steady state, a solver failure): it comes back
+    as status "failed" with the reason."""
+    t0 = time.perf_counter()
+    row = study_runner.failed_row("")
+    # A variant's simulators (1-2 MB each) live as long as its model (pam_step keeps them in
+    # a WeakKeyDictionary), so a long-lived worker running thousands of variants stays flat.
+    try:
+        cfg = config_mod.from_dict(data)
+        res = identify(cfg, references(cfg, jit=jit))
+        if res.status != "ok":
+            raise SolverError(f"identification: {res.message}")
+        row.update({k: float(getattr(res.prm, k)) for k in study_runner.PARAMS})
+        row.update(nrmse=float(res.fit["nrmse"]), status="ok")
+    except (InputError, SolverError) as e:
+        row["message"] = str(e).splitlines()[0] if str(e) else type(e).__name__
+    except Exception as e:  # a bug or a CasADi error in one variant must not stop the others
+        row["message"] = f"{type(e).__name__}: {e}".splitlines()[0]
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def run_study(data: dict, design: Design, engine, journal: Journal | None = None,
+              on_done: Callable[[int, dict], None] | None = None, jit: bool | None = None,
+              cfg: Config | None = None, on_start: Callable[[int, int], None] | None = None,
+              check: Callable[[], None] | None = None) -> study_runner.StudyRun:
+    """Every variant of ``design`` around the config mapping ``data`` through
+    :func:`run_variant` on ``engine`` (:func:`panto_casadi.studies.runner.run_study`: the
+    journal, resumption, ``on_start``, ``on_done`` and ``check`` as there)."""
+    return study_runner.run_study(run_variant, data, design, engine, journal, on_done=on_done,
+                                  jit=jit, cfg=cfg, on_start=on_start, check=check)
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,7 +1,7 @@
 """``python -m panto_casadi.study CONFIG --vary KEY=LO:HI:N ...`` (a grid) or ``--spread KEY=±P%
 ... --samples N`` (a sample): how each design choice moves the identified PRM.
 
-Every variant runs the whole chain (:func:`panto_casadi.studies.runner.run_variant`) on the local
+Every variant runs the whole chain (:func:`panto_casadi.pipeline.run_variant`) on the local
 process pool or a Dask cluster (:mod:`panto_casadi.studies.engines`); results are journaled as
 they arrive (:mod:`panto_casadi.studies.journal`), so a study that was interrupted resumes with
 the same command. The sensitivities and figure come from :mod:`panto_casadi.studies.report`.
@@ -27,7 +27,7 @@ from .studies import design as design_mod
 from .studies import engines, report
 from .studies.journal import NAME as JOURNAL_NAME
 from .studies.journal import Journal
-from .studies.runner import FIELDS, run_study
+from .studies.runner import FIELDS
 
 DESCRIPTION = """\
 Run the identification of the pantograph in CONFIG for many variants of its config and report
@@ -134,8 +134,8 @@ def main(argv=None) -> int:
             def done(i: int, row: dict) -> None:
                 bar[0].advance(f"variant {i}: {row['status']}")
 
-            res = run_study(data, design, engine, journal, on_done=done, cfg=cfg,
-                            on_start=started, check=check_interrupt)
+            res = pipeline.run_study(data, design, engine, journal, on_done=done, cfg=cfg,
+                                     on_start=started, check=check_interrupt)
             sens = report.sensitivities(design, res.rows)
             fileio.write_rows(folder.dir / "study.csv", ("variant", *design.keys, *FIELDS),
                               res.rows)

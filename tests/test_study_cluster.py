@@ -24,10 +24,11 @@ from conftest import DSA150
 
 from panto_casadi import config, study
 from panto_casadi.cli import run
+from panto_casadi.pipeline import run_study
 from panto_casadi.studies import design as dm
 from panto_casadi.studies.engines import DaskEngine, LocalEngine
 from panto_casadi.studies.journal import NAME, Journal
-from panto_casadi.studies.runner import FIELDS, run_study
+from panto_casadi.studies.runner import FIELDS
 
 distributed = pytest.importorskip("distributed")
 

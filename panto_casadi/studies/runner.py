@@ -1,9 +1,11 @@
-"""Running a study: its variants through the whole chain, on an engine, journaled.
+"""Running a study: its variants through a task, on an engine, journaled.
 
 :func:`execute` is the engine-neutral core the height sweep shares: independent tasks, results
 in design order, a dead worker's task turned into a failed row (never a lost study), and, with
 a journal, every result made durable as it arrives and taken from there on the next run.
-:func:`run_variant` is a study's unit of work, :func:`run_study` the study.
+:func:`run_study` runs a design's variants through the task it is given: the whole chain is a
+layer above (:func:`panto_casadi.pipeline.run_variant`, handed down by
+:func:`panto_casadi.pipeline.run_study`), so this layer never imports the pipeline.
 """
 
 from __future__ import annotations
@@ -14,9 +16,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from .. import config as config_mod
-from .. import pipeline
-from ..errors import InputError, SolverError
 from ..pool import WorkerLost
 from .design import Design, fingerprint, variant
 from .journal import Journal
@@ -30,29 +29,6 @@ FIELDS = (*PARAMS, "nrmse", "status", "wall_s", "message")
 def failed_row(message: str, fields: Sequence[str] = FIELDS) -> dict:
     row = {f: math.nan for f in fields}
     row.update(status="failed", message=message)
-    return row
-
-
-def run_variant(data: dict, jit: bool | None = None) -> dict:
-    """One variant's config mapping → steady state, damped and undamped steps, identification:
-    a row with the ``FIELDS``. Never raises for a problem of the variant (a bad value, no
-    steady state, a solver failure): it comes back as status "failed" with the reason."""
-    t0 = time.perf_counter()
-    row = failed_row("")
-    # A variant's simulators (1-2 MB each) live as long as its model (pam_step keeps them in
-    # a WeakKeyDictionary), so a long-lived worker running thousands of variants stays flat.
-    try:
-        cfg = config_mod.from_dict(data)
-        res = pipeline.identify(cfg, pipeline.references(cfg, jit=jit))
-        if res.status != "ok":
-            raise SolverError(f"identification: {res.message}")
-        row.update({k: float(getattr(res.prm, k)) for k in PARAMS})
-        row.update(nrmse=float(res.fit["nrmse"]), status="ok")
-    except (InputError, SolverError) as e:
-        row["message"] = str(e).splitlines()[0] if str(e) else type(e).__name__
-    except Exception as e:  # a bug or a CasADi error in one variant must not stop the others
-        row["message"] = f"{type(e).__name__}: {e}".splitlines()[0]
-    row["wall_s"] = time.perf_counter() - t0
     return row
 
 
@@ -129,15 +105,20 @@ def variant_configs(data: dict, design: Design, cfg=None) -> list[dict]:
     return [variant(data, design, i, cfg) for i in range(len(design))]
 
 
-def run_study(data: dict, design: Design, engine, journal: Journal | None = None,
+#: A study's unit of work: ``task(config_mapping, jit) -> row`` with the ``FIELDS``, never
+#: raising for a problem of the variant; a picklable top-level function.
+Task = Callable[..., dict]
+
+
+def run_study(task: Task, data: dict, design: Design, engine, journal: Journal | None = None,
               on_done: Callable[[int, dict], None] | None = None, jit: bool | None = None,
               cfg=None, on_start: Callable[[int, int], None] | None = None,
               check: Callable[[], None] | None = None) -> StudyRun:
-    """Run every variant of ``design`` around the config mapping ``data`` (its ``name`` set;
-    ``cfg`` its Config, for lists left at their defaults) on ``engine``. Variants already in
-    the journal are not run again; ``on_start(resumed, to_run)`` is called once that is known,
-    ``on_done(i, row)`` as each new row arrives (journaled first, when a journal is given);
-    ``check()`` before each is journaled (see :func:`execute`)."""
+    """Run ``task`` on every variant of ``design`` around the config mapping ``data`` (its
+    ``name`` set; ``cfg`` its Config, for lists left at their defaults) on ``engine``.
+    Variants already in the journal are not run again; ``on_start(resumed, to_run)`` is
+    called once that is known, ``on_done(i, row)`` as each new row arrives (journaled first,
+    when a journal is given); ``check()`` before each is journaled (see :func:`execute`)."""
     t0 = time.perf_counter()
     configs = variant_configs(data, design, cfg)
     vals = [design.values(i) for i in range(len(design))]
@@ -149,7 +130,7 @@ def run_study(data: dict, design: Design, engine, journal: Journal | None = None
         return {"variant": i, **vals[i], **{f: res.get(f) for f in FIELDS}}
 
     results, resumed = execute(
-        run_variant, [(c, jit) for c in configs], engine, crashed,
+        task, [(c, jit) for c in configs], engine, crashed,
         on_done=(lambda i, r: on_done(i, row_of(i, r))) if on_done else None,
         keys=[fingerprint(c) for c in configs], journal=journal, values=vals,
         on_start=on_start, check=check)
