@@ -3,7 +3,8 @@ machine code (cached on disk).
 
 :func:`shared_library` is the one compile step: the JIT-compiled time steppers below, the
 export's ``libpanto_models.so``, the FMUs' binaries and the controller's library all go
-through it. A missing compiler raises :class:`~panto_casadi.errors.CompilerMissing` (one line,
+through it (and :func:`program`, its twin for an executable: the controller's timing
+driver). A missing compiler raises :class:`~panto_casadi.errors.CompilerMissing` (one line,
 exit 2); a compilation that fails is a bug of the generated code and raises
 :class:`~panto_casadi.errors.SolverError` (one line, exit 3).
 
@@ -66,7 +67,17 @@ def shared_library(c_files: Sequence[Path | str], target: Path | str,
     :class:`CompilerMissing` when there is no compiler and :class:`SolverError` (the first
     line of the compiler's message) when the compilation fails.
     """
-    target = Path(target)
+    return _compile(c_files, Path(target), flags, include)
+
+
+def program(c_files: Sequence[Path | str], target: Path | str,
+            flags: Sequence[str] = ("-O2",), include: Sequence[Path | str] = ()) -> Path:
+    """Compile and link ``c_files`` into the executable ``target`` (a test or timing driver),
+    the same compile step and errors as :func:`shared_library`; returns ``target``."""
+    return _compile(c_files, Path(target), flags, include)
+
+
+def _compile(c_files, target: Path, flags, include) -> Path:
     cc = require_compiler(target.name)
     with fileio.replacing(target, executable=True) as tmp:
         cmd = [cc, *flags, *(f"-I{d}" for d in include), *map(str, c_files), "-o", str(tmp),

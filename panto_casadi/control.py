@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from . import config as config_mod
-from . import fileio, outputs, pipeline_control
+from . import fileio, outputs, pipeline_control, runfiles
 from .catenary import config as catenary_config
 from .cli import Progress, check_interrupt, default_out, entry_point, parse_values, parser
 from .controller import figures
@@ -35,7 +35,7 @@ DIR:
   c/controller.c, c/controller.h   ctrl_init(state*), ctrl_step(state*, meas[2], u*): the
                                    C contract, a thin wrapper over the generated law
   c/ctrl_law.c, c/ctrl_law.h       ctrl_update(state, meas) -> (state_next, u), by CasADi
-  c/prm.c, c/prm.h, c/prm_params.h the exported PRM (not needed to build the controller)
+  c/prm.*, *.casadi, libpanto_models.so  the PRM (and PAM) as identify --export writes them
   libcontroller.so                 controller.c + ctrl_law.c (-O2 -fPIC -shared, strict flags)
   control.json                     design, stability, ctrl_step time and, with --catenary,
                                    {"runs": [{"plant", "speed_kmh", "passive", "active",
@@ -124,6 +124,7 @@ def main(argv=None) -> int:
             reference_speed=args.reference_speed, seed=args.seed,
             catenary_path=args.catenary, options=DesignOptions(law=args.law), log=log,
             tick=check_interrupt)
+        runfiles.export_control(cfg, res, stage, log)  # the PRMs, as identify --export
         if res.runs:
             pairs = [(r.label, r.pair) for r in res.runs]
             title = f"{cfg.name} on {case.name}"

@@ -34,6 +34,7 @@ from .controller.design import ControllerDesign, design
 from .controller.options import ActuatorOptions, DesignOptions, SensorOptions, panhead_actuator
 from .errors import InputError
 from .models.prm import PRMParams
+from .models.steady import PAMSetup
 
 Log = Callable[[str], None]
 
@@ -79,6 +80,9 @@ class ControlResult:
     runs: tuple[ControlRun, ...] = ()
     sensitivity: tuple[dict, ...] = ()
     """The check per speed of the PAM runs (:func:`sensitivity_check`)."""
+    pam: PAMSetup | None = None
+    """The config's PAM and operating point, built once (None for a measured config): what
+    the command's export of the PRM takes."""
 
     def to_json(self) -> dict:
         """control.json."""
@@ -233,6 +237,7 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
         if case.numerics.time_step > actuator.delay_s:
             raise InputError(f"--delay: {actuator.delay_s:g} s is shorter than the catenary's "
                              f"time step {case.numerics.time_step:g} s")
+    setup = None
     if cfg.pam is not None:
         setup = pipeline.build_pam(cfg, log)
         F0 = setup.op.contact_force
@@ -269,7 +274,8 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
     log(f"built c/controller.c, ctrl_law.c and {c_code.LIBRARY}; ctrl_step "
         f"{timing['median_ns']:.0f} ns (median of {timing['reps']} x {timing['calls']})")
     if case is None:
-        return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files))
+        return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files),
+                             pam=setup)
     span = case.catenary.span_length
     dropper = float(np.mean(np.diff(case.catenary.droppers.positions)))
     log(f"sensitivity check at {len(speeds)} speeds (64 corners of the PRM +-20 %, 2 "
@@ -318,4 +324,5 @@ def run_control(cfg: Config, prm: PRMParams, build_dir: Path,
     return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files),
                          catenary=catenary, reference_design=g_ref,
                          reference_stability=stab_ref, panhead_design=g_pan,
-                         panhead_stability=stab_pan, runs=tuple(runs), sensitivity=tuple(sens))
+                         panhead_stability=stab_pan, runs=tuple(runs), sensitivity=tuple(sens),
+                         pam=setup)

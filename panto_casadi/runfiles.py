@@ -1,6 +1,7 @@
 """The files a run publishes, written into its staging folder (:class:`outputs.RunFolder`):
-the PAM's (``pam`` and ``identify``), the time-domain identification's and the frequency
-fit's. Commands call these; the library below the pipeline never writes files.
+the PAM's (``pam`` and ``identify``), the time-domain identification's, the frequency
+fit's and the control command's export of its PRMs. Commands call these; the library below
+the pipeline never writes files.
 
 Every function takes a pipeline result and a folder, writes, and returns nothing the report
 needs: the report's "wrote ..." line comes from what the folder published
@@ -16,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import fileio, pipeline, plots
+from . import codegen, fileio, pipeline, plots
 from .analysis import frf as analysis_frf
 from .models.steady import PAMSetup
 from .results import both_json, frequency_json, identify_json
@@ -289,3 +290,19 @@ def write_frequency_files(out: Path, ff: pipeline.FrequencyFit,
     fig = plots.frf_fit(d.f_hz, d.H, curves, title, data_label=label,
                         data_markers=ff.source != "pam")
     fileio.save_figure(fig, out / "frf_fit.png")
+
+
+# --------------------------------------------------------------------------------------------
+# The control command's PRMs
+
+
+def export_control(cfg, res, out: Path, log=lambda m: None) -> None:
+    """Each design of the control result ``res`` (:class:`~.pipeline_control.ControlResult`)
+    exported as every export is (:func:`panto_casadi.codegen.export`: c/prm.*, the .casadi
+    files, libpanto_models.so): the config's PRM into ``out`` with the PAM the run built, as
+    ``identify --export`` writes it, and the reference pantograph's into reference/ and
+    reference_panhead/; each with the controller's period as PRM_H."""
+    pipeline.export(cfg, res.design.prm, out, setup=res.pam, h=res.design.Ts, log=log)
+    for sub, g in (("reference", res.reference_design), ("reference_panhead", res.panhead_design)):
+        if g is not None:
+            codegen.export(None, g.prm, Path(out) / sub, h=g.Ts)

@@ -13,10 +13,11 @@ import yaml
 from conftest import DSA150, ROOT, in_process
 from prm_reference import TABLE2
 
-from panto_casadi import control
+from panto_casadi import config, control, pipeline
 from panto_casadi.catenary.stats import STAT_KEYS
 from panto_casadi.codegen.c_export import STRICT_FLAGS
 from panto_casadi.compiled import compiler
+from panto_casadi.models.prm import PRMParams
 
 CATENARY = ROOT / "configs" / "catenary_en50318.yaml"
 needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
@@ -82,6 +83,26 @@ def test_command_writes_the_controller_and_the_passive_active_table(closed_loop_
     assert r["design"]["stability"]["worst_spectral_radius_pm20"] < 1.0
     manifest = json.loads((out / "manifest.json").read_text())
     assert "control" in manifest["runs"]
+
+
+@needs_cc
+def test_the_controllers_prm_is_the_exports(closed_loop_run, tmp_path):
+    """The PRM's C beside the controller is the export's artefact (codegen.export), not a
+    second writer's: the same files as the export command gives for the config and PRM."""
+    p, out = closed_loop_run
+    assert p.returncode == 0, p.stderr
+    exported = pipeline.export(config.load(DSA150), PRMParams(**TABLE2.__dict__),
+                               tmp_path / "export")
+    names = {f.relative_to(tmp_path / "export").as_posix() for f in exported}
+    assert {"c/prm.c", "c/prm_params.h", "c/pam.c", "libpanto_models.so",
+            "prm_step.casadi"} <= names
+    for name in names - {"libpanto_models.so"}:
+        assert (out / name).read_bytes() == (tmp_path / "export" / name).read_bytes(), name
+    assert (out / "libpanto_models.so").is_file()
+    for sub in ("reference", "reference_panhead"):
+        for name in ("c/prm.c", "c/prm_params.h", "libpanto_models.so", "prm_step.casadi"):
+            assert (out / sub / name).is_file(), f"{sub}/{name}"
+    assert not (out / "reference" / "c" / "pam.c").exists()  # a lumped chain: no PAM
 
 
 @needs_cc

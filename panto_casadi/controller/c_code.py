@@ -18,7 +18,8 @@ the state vector of the generated ``ctrl_update``, calls it and copies the resul
 acados wraps its generated solvers. No allocation, no loop whose length depends on data, every
 array on the stack or in the caller's ``ctrl_state``: reentrant, one state per controller
 instance. The gains, the PRM and its transition are constants of the generated code. The
-exported PRM (``prm.c``) is written beside it for the integrator's other uses.
+exported PRM (``prm.c``, through :func:`panto_casadi.codegen.export` like every export) is
+written beside it by the control command, for the integrator's other uses.
 """
 
 from __future__ import annotations
@@ -34,14 +35,8 @@ import casadi as ca
 import numpy as np
 
 from .. import fileio
-from ..codegen.c_export import (
-    STRICT_FLAGS,
-    build_prm_functions,
-    generated_sources,
-    params_header,
-)
-from ..compiled import SO_FLAGS, shared_library
-from ..compiled import compiler as find_compiler
+from ..codegen.c_export import STRICT_FLAGS
+from ..compiled import SO_FLAGS, program, shared_library
 from .design import ControllerDesign
 from .law import ctrl_line, ctrl_update, line_size, state_size
 
@@ -255,18 +250,17 @@ def law_sources(design: ControllerDesign) -> dict[str, str]:
 
 
 def sources(design: ControllerDesign) -> dict[str, str]:
-    """{file name: text}: controller.c/controller.h (the wrapper), ctrl_law.c/ctrl_law.h (the
-    generated law) and the exported PRM beside them (prm.c, prm.h, prm_params.h for this
-    design's PRM and period; the controller does not need them to compile)."""
+    """{file name: text}: controller.c/controller.h (the wrapper) and ctrl_law.c/ctrl_law.h
+    (the generated law). The exported PRM beside them (prm.c, prm.h, prm_params.h for this
+    design's PRM and period) is the export's (:func:`panto_casadi.codegen.export`), not
+    written here; the controller does not need it to compile."""
     g = design
     fmt = dict(p=", ".join(repr(v) for v in g.prm.as_vector()), Ts=g.Ts, D=g.delay_steps,
                nb=g.n_buffer, n_state=state_size(g.n_buffer, g.n_harmonics),
                n_h=g.n_harmonics, n_line=line_size(g.n_harmonics), u_max=float(g.u_max),
                du_max=float(g.du_max), F_ref=g.F_ref, y2s=g.y2_static,
                rate=g.actuator.rate_limit_N_per_s, lag=g.actuator.lag_s)
-    files = generated_sources(build_prm_functions(), None)
-    files["prm_params.h"] = params_header(g.prm, g.Ts)
-    files.update(law_sources(g))
+    files = law_sources(g)
     files["controller.h"] = HEADER.format(**fmt)
     files["controller.c"] = SOURCE.format(**fmt)
     return files
@@ -390,18 +384,11 @@ int main(int argc, char** argv) {
 def time_step(cdir: Path, calls: int = 200000, reps: int = 7) -> dict:
     """ns per ``ctrl_step`` call of the C in ``cdir``, timed inside a C driver (no Python in
     the loop): median and minimum over ``reps`` runs of ``calls`` calls."""
-    cc = find_compiler()
-    if cc is None:
-        raise RuntimeError("no C compiler (gcc/cc) found")
     with tempfile.TemporaryDirectory() as tmp:
         drv = Path(tmp) / "time_ctrl.c"
         drv.write_text(TIMING_DRIVER)
-        exe = Path(tmp) / "time_ctrl"
-        cmd = [cc, "-O2", *STRICT_FLAGS, f"-I{cdir}", str(drv),
-               *(str(Path(cdir) / n) for n in C_FILES), "-o", str(exe), "-lm"]
-        r = subprocess.run(cmd, capture_output=True, text=True)
-        if r.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed:\n{r.stderr}")
+        exe = program([drv, *(Path(cdir) / n for n in C_FILES)], Path(tmp) / "time_ctrl",
+                      flags=("-O2", *STRICT_FLAGS), include=[cdir])
         p = subprocess.run([str(exe), str(calls), str(reps)], capture_output=True, text=True,
                            check=True)
     ns = [float(v) for v in p.stdout.split()]
