@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import errno
 import math
+import re
 import signal
 import sys
 import threading
@@ -62,6 +63,22 @@ def parse_values(text: str, option: str, what: str, unit: str, example: str) -> 
     if len(set(values)) != len(values):
         raise InputError(f"{option}: repeated value in {text!r}")
     return values
+
+
+_WHOLE = re.compile(r"^\s*[-+]?\d+\s*$")
+
+
+def whole_number(text: str | None, option: str, low: int) -> int | None:
+    """An option's text as a whole number >= ``low`` (None stays None), else InputError
+    naming the option (the study's and optimizer's --workers, --samples, --seed, --budget)."""
+    if text is None:
+        return None
+    if not _WHOLE.match(text):
+        raise InputError(f"{option}: expected a whole number, got {text!r}")
+    value = int(text)
+    if value < low:
+        raise InputError(f"{option}: must be >= {low}, got {value}")
+    return value
 
 
 #: Most speeds one sweep runs (each is a full pass along the line) [-].

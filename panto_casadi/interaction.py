@@ -16,10 +16,8 @@ import sys
 from pathlib import Path
 
 from . import config as config_mod
-from . import fileio, outputs, pipeline_interaction, plots
+from . import outputs, pipeline_interaction, runfiles
 from .catenary import config as catenary_config
-from .catenary import guards
-from .catenary.assessment import limits
 from .cli import Progress, default_out, entry_point, out_folder, parse_speeds
 from .errors import InputError
 from .reports import interaction as report
@@ -128,31 +126,10 @@ def main(argv=None) -> int:
             case, speeds, trains=trains, sweep=sweep, contact_stiffness=args.contact_stiffness,
             workers=args.workers, title=title, log=log,
             warn=lambda w: print(w, file=sys.stderr, flush=True))
-        fileio.write_json(folder.dir / "interaction.json", report.summary_json(res))
-        if sweep:
-            fileio.write_rows(folder.dir / "sweep.csv", report.SWEEP_COLUMNS,
-                              report.sweep_rows(res))
-            lim = ({v: limits(v, res.case.assessment) for v in res.speeds}
-                   if res.case.assessment else None)
-            fileio.save_figure(plots.interaction_sweep(report.sweep_rows(res), lim, res.title),
-                               folder.dir / "sweep.png")
-        else:
-            fileio.write_rows(folder.dir / "contact_force.csv", report.CONTACT_COLUMNS,
-                              report.contact_rows(res))
-            for fname, plot in (("contact_force.png", plots.contact_force),
-                                ("uplift.png", plots.uplift),
-                                ("spectrum.png", plots.force_spectrum)):
-                fileio.save_figure(plot(res.runs, res.title), folder.dir / fname)
+        runfiles.write_interaction(folder.dir, res, sweep)
         wrote = folder.commit()
-    tables = [report.sweep(res)] if sweep else [
-        report.side_by_side(res) if trains is not None else report.validation(res)]
-    print("\n".join(t for t in [*tables, report.assessment(res)] if t))
-    notes = [origin_note, *guards.edge_notes(res.case)]  # numerics accepted near a bound
-    # a slack set that did not settle is a wrong result in those steps: say so
-    notes += [f"{r.name} at {r.speed_kmh:g} km/h: {n}" for r in res.runs
-              if (n := guards.settled_note({"unsettled_steps": r.unsettled_steps,
-                                            "steps": r.steps}))]
-    for n in filter(None, notes):
+    print(report.tables(res, sweep, compare=trains is not None))
+    for n in filter(None, [origin_note, *report.notes(res)]):
         print(n)
     print(wrote_line(out, wrote))
     return 0

@@ -14,9 +14,17 @@ import os
 from pathlib import Path
 
 from . import config as config_mod
-from . import fileio, optimization, outputs, pipeline
+from . import optimization, outputs, pipeline, runfiles
 from .catenary import config as catenary_config
-from .cli import Progress, check_interrupt, default_out, entry_point, parse_values, parser
+from .cli import (
+    Progress,
+    check_interrupt,
+    default_out,
+    entry_point,
+    parse_values,
+    parser,
+    whole_number,
+)
 from .errors import InputError
 from .reports import optimize as report
 from .reports import wrote
@@ -56,16 +64,6 @@ confirmation failed), 2 bad input (nothing written), 130/143 interrupted (the jo
 what was done)."""
 
 
-def _int(text: str, option: str, low: int) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise InputError(f"{option}: expected a whole number, got {text!r}") from None
-    if value < low:
-        raise InputError(f"{option}: must be >= {low}, got {value}")
-    return value
-
-
 def main(argv=None) -> int:
     p = parser("python -m panto_casadi.optimize", DESCRIPTION,
                quiet_help="no progress lines on stderr")
@@ -98,7 +96,7 @@ def main(argv=None) -> int:
                         "(needs the 'cluster' extra)")
     args = p.parse_args(argv)
     log = Progress(args.quiet)
-    workers = None if args.workers is None else _int(args.workers, "--workers", 1)
+    workers = whole_number(args.workers, "--workers", 1)
     if args.scheduler is not None and workers is not None:
         raise InputError("--workers: the cluster's workers run a --scheduler run; give one")
     speeds = parse_values(args.speeds, "--speeds", "speeds", "km/h", "160")
@@ -107,7 +105,7 @@ def main(argv=None) -> int:
                              static_range=args.static_range and optimization.parse_range(
                                  args.static_range))
     goal.validate()
-    options = driver.OptimizerOptions(budget=_int(args.budget, "--budget", 1))
+    options = driver.OptimizerOptions(budget=whole_number(args.budget, "--budget", 1))
     options.validate()
     cfg = config_mod.load(args.config)
     if cfg.pam is None:
@@ -135,17 +133,8 @@ def main(argv=None) -> int:
                 on_eval=lambda e, src: log(report.progress(e, src, options.budget,
                                                            args.objective)),
                 on_arrive=lambda i, n: n > 1 and log(f"batch: {i}/{n} in"))
-            fileio.write_json(folder.dir / "optimize.json", report.summary(res))
-            fileio.write_rows(folder.dir / "history.csv", report.history_columns(res),
-                              report.history_rows(res))
-            title = f"{cfg.name} on {case.name} at {args.speeds} km/h"
-            fileio.save_figure(report.convergence_figure(res, title),
-                               folder.dir / "convergence.png")
-            if res.best_config is not None:
-                fileio.write_text(folder.dir / "optimum.yaml",
-                                  report.optimum_yaml(res, cfg.name, args.config))
-                fileio.save_figure(report.contact_force_figure(res, title),
-                                   folder.dir / "contact_force.png")
+            runfiles.write_optimize(folder.dir, res, f"{cfg.name} on {case.name} at "
+                                    f"{args.speeds} km/h", cfg.name, args.config)
             written = folder.commit()
     finally:
         engine.close()

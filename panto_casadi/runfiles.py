@@ -19,7 +19,10 @@ import numpy as np
 
 from . import codegen, fileio, pipeline, plots
 from .analysis import frf as analysis_frf
+from .catenary.assessment import limits
 from .models.steady import PAMSetup
+from .reports import interaction as interaction_report
+from .reports import optimize as optimize_report
 from .results import both_json, frequency_json, identify_json
 from .simulation.pam_step import StepResponse
 
@@ -306,3 +309,44 @@ def export_control(cfg, res, out: Path, log=lambda m: None) -> None:
     for sub, g in (("reference", res.reference_design), ("reference_panhead", res.panhead_design)):
         if g is not None:
             codegen.export(None, g.prm, Path(out) / sub, h=g.Ts)
+
+
+# --------------------------------------------------------------------------------------------
+# The optimizer's
+
+
+def write_optimize(out: Path, res, title: str, name: str, config_path: Path) -> None:
+    """optimize.json, history.csv, convergence.png and, with a best design, optimum.yaml and
+    contact_force.png of the optimization ``res`` (:class:`~.optimization.OptimizeRun`)."""
+    fileio.write_json(out / "optimize.json", optimize_report.summary(res))
+    fileio.write_rows(out / "history.csv", optimize_report.history_columns(res),
+                      optimize_report.history_rows(res))
+    fileio.save_figure(optimize_report.convergence_figure(res, title), out / "convergence.png")
+    if res.best_config is not None:
+        fileio.write_text(out / "optimum.yaml",
+                          optimize_report.optimum_yaml(res, name, config_path))
+        fileio.save_figure(optimize_report.contact_force_figure(res, title),
+                           out / "contact_force.png")
+
+
+# --------------------------------------------------------------------------------------------
+# The interaction's
+
+
+def write_interaction(out: Path, run, sweep: bool) -> None:
+    """interaction.json and, for a sweep, sweep.csv and sweep.png, else contact_force.csv and
+    the contact force, uplift and spectrum figures of the interaction ``run``
+    (:class:`~.pipeline_interaction.InteractionRun`)."""
+    fileio.write_json(out / "interaction.json", interaction_report.summary_json(run))
+    if sweep:
+        rows = interaction_report.sweep_rows(run)
+        fileio.write_rows(out / "sweep.csv", interaction_report.SWEEP_COLUMNS, rows)
+        lim = ({v: limits(v, run.case.assessment) for v in run.speeds}
+               if run.case.assessment else None)
+        fileio.save_figure(plots.interaction_sweep(rows, lim, run.title), out / "sweep.png")
+        return
+    fileio.write_rows(out / "contact_force.csv", interaction_report.CONTACT_COLUMNS,
+                      interaction_report.contact_rows(run))
+    for fname, plot in (("contact_force.png", plots.contact_force), ("uplift.png", plots.uplift),
+                        ("spectrum.png", plots.force_spectrum)):
+        fileio.save_figure(plot(run.runs, run.title), out / fname)

@@ -15,11 +15,10 @@ if __name__ == "__main__":  # python -m: the signal handlers first, then the hea
     launch("study")  # imports this module as panto_casadi.study, runs it and exits
 
 import os
-import re
 
 from . import config as config_mod
 from . import fileio, outputs, pipeline
-from .cli import check_interrupt, default_out, entry_point, parser
+from .cli import check_interrupt, default_out, entry_point, parser, whole_number
 from .errors import InputError
 from .reports import study as tables
 from .reports import wrote
@@ -66,20 +65,6 @@ A progress bar with the ETA goes to stderr, the summary to stdout.
 Exit status: 0 all variants ok, 1 some failed (their rows say why), 2 bad input (nothing
 written), 3 all failed, 130/143 interrupted (the journal keeps what was done)."""
 
-_INT = re.compile(r"^\s*[-+]?\d+\s*$")
-
-
-def _integer(text: str | None, option: str, low: int) -> int | None:
-    if text is None:
-        return None
-    if not _INT.match(text):
-        raise InputError(f"{option}: expected a whole number, got {text!r}")
-    value = int(text)
-    if value < low:
-        raise InputError(f"{option}: must be >= {low}, got {value}")
-    return value
-
-
 def main(argv=None) -> int:
     p = parser("python -m panto_casadi.study", DESCRIPTION,
                quiet_help="no progress bar on stderr")
@@ -103,7 +88,7 @@ def main(argv=None) -> int:
                    help="local processes, one variant each (default: all cores, here "
                         f"{os.cpu_count()}); 1 runs in this process")
     args = p.parse_args(argv)
-    workers = _integer(args.workers, "--workers", 1)
+    workers = whole_number(args.workers, "--workers", 1)
     if args.scheduler is not None:
         if workers is not None:
             raise InputError("--workers: the cluster's workers run a --scheduler study; give "
@@ -116,8 +101,8 @@ def main(argv=None) -> int:
         raise InputError("pam: missing (a study simulates the PAM of each variant)")
     pipeline.check_step_size(cfg)
     design = design_mod.from_options(cfg, args.vary, args.spread,
-                                     _integer(args.samples, "--samples", 1), args.sampling,
-                                     _integer(args.seed, "--seed", 0))
+                                     whole_number(args.samples, "--samples", 1), args.sampling,
+                                     whole_number(args.seed, "--seed", 0))
     data = config_mod.read_yaml(args.config)
     data["name"] = cfg.name  # the variants keep the pantograph's name, whatever their source
     out = args.out or default_out(args.config, cfg.name)

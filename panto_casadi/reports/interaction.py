@@ -4,6 +4,7 @@ assessment with the source of each limit, and a speed sweep."""
 
 from __future__ import annotations
 
+from ..catenary import guards
 from ..catenary.stats import STAT_KEYS, STAT_LABELS
 from ..pipeline_interaction import InteractionRun, PantographRun
 
@@ -120,3 +121,21 @@ def summary_json(run: InteractionRun) -> dict:
                       "validation": list(r.validation) if r.validation else None,
                       "assessment": list(r.assessment) if r.assessment else None}
                      for r in run.runs]}
+
+
+def tables(run: InteractionRun, speed_sweep: bool, compare: bool) -> str:
+    """The command's tables: the speed sweep's, or the side-by-side comparison of a PAM and
+    its PRM (``compare``), or the validation table; then the assessment."""
+    first = (sweep(run) if speed_sweep else side_by_side(run) if compare
+             else validation(run))
+    return "\n".join(t for t in (first, assessment(run)) if t)
+
+
+def notes(run: InteractionRun) -> list[str]:
+    """Numerics accepted near a bound, and each run whose slack set did not settle (a wrong
+    result in those steps: said, not hidden)."""
+    out = list(guards.edge_notes(run.case))
+    out += [f"{r.name} at {r.speed_kmh:g} km/h: {n}" for r in run.runs
+            if (n := guards.settled_note({"unsettled_steps": r.unsettled_steps,
+                                          "steps": r.steps}))]
+    return out
