@@ -441,7 +441,7 @@ def read_yaml(path: Path) -> dict:
 
 def from_dict(data: dict, source: Path | None = None) -> Config:
     """Build and validate a Config from an already parsed mapping."""
-    cfg = _build(Config, data, "")
+    cfg = _build(Config, data, "", source=source)
     name = schema.resolved_name(cfg.name, source, "pantograph")
     m, fr = cfg.measurement, cfg.frequency_response
     if source is not None:

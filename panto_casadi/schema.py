@@ -146,9 +146,13 @@ def convert(tp, value, path: str):
     raise TypeError(f"unsupported config type {_type_name(tp)} at {path}")  # programming error
 
 
-def build(cls, data, path: str):
+def build(cls, data, path: str, source=None):
     """An instance of the dataclass ``cls`` from the mapping ``data`` found at key ``path``
-    ("" for the top level); unknown keys and missing required ones are refused."""
+    ("" for the top level); unknown keys and missing required ones are refused.
+
+    ``source``: the file ``data`` was read from. An unknown key at its top level is most often
+    a file of another kind (a catenary case given as a pantograph config), so that error
+    names the file as well as the key, on one line."""
     where = path or "config"
     if not isinstance(data, dict):
         raise InputError(f"{where}: must be a mapping, got {short(data)}")
@@ -160,6 +164,7 @@ def build(cls, data, path: str):
             where = f"{path}.{short(key, 40)}" if path else short(key, 40)
             if isinstance(key, str) and len(key) <= 40:
                 where = f"{path}.{key}" if path else key
+            where = f"{source}: {where}" if source is not None and not path else where
             raise InputError(f"{where}: unknown key (expected one of {options})")
     kwargs = {}
     for f in dataclasses.fields(cls):

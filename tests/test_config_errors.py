@@ -9,6 +9,8 @@ import yaml
 from conftest import DSA150, ROOT, in_process
 
 from panto_casadi import pam
+from panto_casadi.catenary import config as catenary_config
+from panto_casadi.errors import InputError
 
 
 def _base():
@@ -72,6 +74,28 @@ def test_malformed_yaml(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1
     assert "bad.yaml: malformed YAML at line" in p.stderr
     assert not out.exists()
+
+
+def test_a_file_of_the_other_kind_is_one_line_naming_the_file_and_the_key(tmp_path, capfd):
+    case = ROOT / "configs" / "catenary_en50318.yaml"
+    code, _, err = in_process(capfd, pam.main, case, "--out", tmp_path / "out")
+    assert code == 2, err
+    assert err.strip().splitlines() == [
+        f"error: {case}: catenary: unknown key (expected one of frequency_response, identify, "
+        "measurement, name, pam, paper_table2, prm, step)"]
+    # and the other way round: a pantograph config read as a catenary case
+    with pytest.raises(InputError) as e:
+        catenary_config.load(DSA150)
+    assert str(e.value).startswith(f"{DSA150}: "), str(e.value)
+    assert ": unknown key (expected one of analysis, " in str(e.value), str(e.value)
+    assert "\n" not in str(e.value)
+    # a typo inside a section of the right kind of file stays named by its key path alone
+    d = _base()
+    d["pam"]["geometry"]["R4x"] = 2.0
+    cfg = tmp_path / "typo.yaml"
+    cfg.write_text(yaml.safe_dump(d))
+    code, _, err = in_process(capfd, pam.main, cfg, "--out", tmp_path / "out")
+    assert err.startswith("error: pam.geometry.R4x: unknown key"), err
 
 
 def test_missing_file(tmp_path):

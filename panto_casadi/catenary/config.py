@@ -367,7 +367,7 @@ def wave_speed_warning(catenary: CatenaryConfig, speed_kmh: float) -> str | None
 
 def from_dict(data: dict, source: Path | None = None) -> CatenaryCase:
     """Build and validate a case from an already parsed mapping."""
-    case = build(CatenaryCase, data, "")
+    case = build(CatenaryCase, data, "", source=source)
     name = schema.resolved_name(case.name, source, "catenary")
     if source is not None:  # model files are named relative to the case that names them
         base = Path(source).parent
