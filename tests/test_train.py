@@ -26,7 +26,7 @@ from panto_casadi.catenary.stats import statistics
 from panto_casadi.errors import InputError
 from panto_casadi.models.chain import Chain
 from panto_casadi.models.prm import PRMParams
-from panto_casadi.pipeline_interaction import build_pantograph, run_interaction
+from panto_casadi.pipeline_interaction import build_pantograph, reference_train, run_interaction
 
 CASE = ROOT / "configs" / "catenary_en50318.yaml"
 RECORD = ROOT / "tests" / "data" / "single_pantograph_f84b069.json"
@@ -224,6 +224,23 @@ def test_wave_speed_warning_from_seventy_percent():
     assert ccfg.wave_speed_warning(cat, 0.69 * c) is None
     w = ccfg.wave_speed_warning(cat, 0.71 * c)
     assert w.startswith("warning:") and "catenary.contact_wire" in w and "\n" not in w
+
+
+def test_the_wave_speed_warning_comes_once_per_speed_in_a_sweep_of_several_trains():
+    # two trains (as the PAM and its PRM side by side) at two speeds above 70 %: four passes,
+    # two warnings, one per speed, in the speeds' order
+    d = _short()
+    d["numerics"].update(element_length=2.0, time_step=2e-3)
+    case = ccfg.from_dict(d)
+    c = case.catenary.contact_wire.wave_speed() * 3.6
+    speeds = [round(0.71 * c), round(0.73 * c)]
+    said = []
+    res = run_interaction(case, speeds, trains=[reference_train(case)] * 2, sweep=True,
+                          workers=1, warn=said.append)
+    assert len(res.runs) == 4
+    assert said == [ccfg.wave_speed_warning(case.catenary, v) for v in speeds]
+    assert all(w is not None and f"{v:g} km/h" in w for w, v in zip(said, speeds))
+    assert list(res.warnings) == said
 
 
 def test_sweep_on_two_workers_gives_the_serial_numbers():
