@@ -9,7 +9,9 @@ Dask's ``allowed-failures`` does). The other tasks never notice.
 The workers use the "spawn" start method: CasADi and the BLAS under NumPy start threads, and a
 forked child of a threaded process can deadlock; spawn starts clean interpreters, so the task
 must be a picklable top-level function. Workers ignore SIGINT (Ctrl-C reaches the whole
-process group): the parent decides, and stops them when it ends, however it ends.
+process group), from their first instruction on (they start with it blocked, so not even
+their start-up prints a traceback): the parent decides, and stops them when it ends, however
+it ends.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import os
 import signal
 from collections import deque
 from collections.abc import Callable, Iterator, Sequence
+from multiprocessing import resource_tracker
 from multiprocessing.connection import wait
 
 #: Runs of one task on workers that died before it is given up.
@@ -38,6 +41,8 @@ def workers_for(n_tasks: int, workers: int | None) -> int:
 def _serve(conn) -> None:
     """A worker's loop: (i, task, args) in, (i, ok, value) out, until None or EOF."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # blocked since the start (_sigint_blocked)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
     while True:
         try:
             msg = conn.recv()
@@ -67,11 +72,31 @@ def _died(proc) -> str:
     return f"exited with status {code}"
 
 
+@contextlib.contextmanager
+def _sigint_blocked():
+    """SIGINT blocked in this thread meanwhile. A process started inside inherits the blocked
+    signal across fork and exec, so a Ctrl-C during its start-up (the interpreter and the
+    imports, about a second, before :func:`_serve` can ignore it) cannot print a traceback
+    from it; here it is only held back, and delivered (to the parent's handler) on leaving."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    # Started first: starting it inside would unblock SIGINT here (resource_tracker blocks
+    # and then unblocks SIGINT and SIGTERM around its own start), before the worker starts.
+    resource_tracker.ensure_running()
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
 class _Worker:
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_serve, args=(child,), daemon=True)
-        self.proc.start()
+        with _sigint_blocked():
+            self.proc.start()
         child.close()
         self.task: int | None = None
 

@@ -36,3 +36,40 @@ def test_a_signal_while_casadi_loads_under_python_m(tmp_path, command, sig, stat
     assert p.returncode == status, p.stderr
     assert p.stderr.strip() == f"interrupted ({sig})"
     assert not out.exists() or not any(out.iterdir())  # nothing half-written
+
+
+# A pool worker's start-up (the interpreter and its imports, before its loop can ignore
+# SIGINT) is where a Ctrl-C, which reaches the whole process group, used to print the worker's
+# KeyboardInterrupt traceback. Here each worker signals its own group from its sitecustomize,
+# i.e. in the middle of that start-up, deterministically.
+WORKER_SITECUSTOMIZE = """
+import os, signal, sys
+if any("spawn_main" in a for a in getattr(sys, "orig_argv", ())):
+    os.killpg(os.getpgid(0), signal.SIGINT)
+"""
+
+POOL_DRIVER = """
+import sys, time
+from panto_casadi import pool
+
+def task(x):
+    time.sleep(5)
+    return x
+
+if __name__ == "__main__":
+    try:
+        print(list(pool.imap_unordered(task, [(i,) for i in range(4)], 2)))
+    except KeyboardInterrupt:
+        print("parent: interrupted", file=sys.stderr)
+        sys.exit(130)
+"""
+
+
+def test_ctrl_c_during_the_pool_workers_start_up_prints_no_worker_traceback(tmp_path):
+    (tmp_path / "sitecustomize.py").write_text(WORKER_SITECUSTOMIZE)
+    (tmp_path / "driver.py").write_text(POOL_DRIVER)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
+    p = subprocess.run([sys.executable, str(tmp_path / "driver.py")], capture_output=True,
+                       text=True, env=env, cwd=tmp_path, timeout=60, start_new_session=True)
+    assert p.returncode == 130, p.stderr
+    assert p.stderr.strip() == "parent: interrupted"  # the parent's line, nothing from a worker
