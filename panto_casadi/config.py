@@ -332,7 +332,7 @@ class Config:
     paper_table2: bool = _f(
         "true for the paper's own pantograph (the DSA150 of configs/dsa150.yaml): the report "
         "and result.json show the identified values beside the paper's Table 2 and their "
-        "deviations; false (default) for any other", default=False)
+        "deviations; false (default) for any other", default=False, reporting=True)
     pam: PAMConfig | None = _f("the articulated model", default=None)
     step: StepConfig = _f("the contact-force step test", default=StepConfig())
     measurement: MeasurementConfig | None = _f("a measured reference instead of the PAM",
@@ -454,6 +454,12 @@ def from_dict(data: dict, source: Path | None = None) -> Config:
                               source=source)
     cfg.validate()
     return cfg
+
+
+def computed(data: dict) -> dict:
+    """A pantograph config mapping without its reporting-only keys (paper_table2): what the
+    identified numbers depend on, the part of a study variant's journal key."""
+    return schema.computed(Config, data)
 
 
 def load(path: Path) -> Config:

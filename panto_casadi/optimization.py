@@ -273,7 +273,8 @@ def run_optimize(cfg, data: dict, case, case_data: dict, variables, goal: Goal, 
 
     def args_of(values: dict):
         d = design_config(data, values, cfg)
-        key = fingerprint({"task": "prm", "config": d, "line": line, "speeds": speeds})
+        key = fingerprint({"task": "prm", "config": config_mod.computed(d), "line": line,
+                           "speeds": speeds})
         return (d, case_data, speeds, jit), key
 
     trace = driver.optimize(variables, evaluate_design, args_of,
@@ -292,7 +293,8 @@ def run_optimize(cfg, data: dict, case, case_data: dict, variables, goal: Goal, 
     base = design_config(data, trace.baseline.values, cfg)
     log("confirmation: the PAM of the baseline and of the optimum on the line")
     configs = [base, best]
-    keys = [fingerprint({"task": "pam", "config": d, "line": line, "speeds": speeds})
+    keys = [fingerprint({"task": "pam", "config": config_mod.computed(d), "line": line,
+                         "speeds": speeds})
             for d in configs]
     rows, _ = execute(confirm_design, [(d, case_data, speeds, jit) for d in configs], engine,
                       lambda _i, e: {"status": "failed", "message": f"worker failed: {e}",

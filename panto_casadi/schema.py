@@ -88,9 +88,34 @@ def integer_in(lo: int, hi: int | None = None):
     return check
 
 
-def field(doc: str, check=None, default=dataclasses.MISSING):
-    """A config field: its docstring (meaning and unit) and an optional value check."""
-    return dataclasses.field(default=default, metadata={"doc": doc, "check": check})
+def field(doc: str, check=None, default=dataclasses.MISSING, reporting: bool = False):
+    """A config field: its docstring (meaning and unit) and an optional value check.
+    ``reporting``: the field changes what a run reports, never what it computes (see
+    :func:`computed`)."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "check": check,
+                                                        "reporting": reporting})
+
+
+def computed(cls, data):
+    """The mapping ``data`` of the dataclass ``cls`` without the keys of its reporting-only
+    fields, at any depth: what a run's numbers depend on (a journal's key), so that toggling
+    how a result is reported does not force its recomputation. Keys the schema does not know
+    are kept (they make a different, failing, variant)."""
+    if not (dataclasses.is_dataclass(cls) and isinstance(data, dict)):
+        return data
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    out = {}
+    for key, value in data.items():
+        f = fields.get(key)
+        if f is None:
+            out[key] = value
+        elif not f.metadata.get("reporting"):
+            tp = hints[key]
+            if typing.get_origin(tp) in (typing.Union, types.UnionType):
+                tp = next(a for a in typing.get_args(tp) if a is not type(None))
+            out[key] = computed(tp, value)
+    return out
 
 
 def _type_name(tp) -> str:

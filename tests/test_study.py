@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from conftest import DSA150
 
+from panto_casadi import config as config_mod
 from panto_casadi import pool, study
 from panto_casadi.cli import run
 from panto_casadi.errors import InputError
@@ -242,6 +243,37 @@ def test_execute_runs_only_what_the_journal_lacks(tmp_path):
     assert res == [{"y": 1}, {"y": 4}, {"y": 9}, {"y": 4}]
     assert sorted(r["key"] for r in Journal(j.path).read().values()) == ["a", "b", "c"]
     assert len(j.path.read_text().splitlines()) == 1 + 3
+
+
+def _row_of_mapping(data, _jit):
+    """A stand-in variant task: its row says which step force it was given."""
+    return {**runner.failed_row(""), "status": "ok", "m_a": float(data["step"]["delta_Fy"])}
+
+
+def test_a_reporting_flag_is_not_part_of_a_variants_journal_key(tmp_path):
+    # paper_table2 changes the identify report only: toggled, the study resumes every variant
+    data = config_mod.read_yaml(DSA150)
+    data["name"] = "dsa150"
+    cfg = config_mod.from_dict(data)
+    design = dm.grid([dm.parse_vary(cfg, "step.delta_Fy=-24:-12:3")])
+    assert data["paper_table2"] is True
+    with Journal(tmp_path / "j.jsonl") as j:
+        first = Recording()
+        res = runner.run_study(_row_of_mapping, data, design, first, j, cfg=cfg)
+    assert len(first.ran) == 3 and res.resumed == 0
+    off = {**data, "paper_table2": False}
+    with Journal(tmp_path / "j.jsonl") as j:
+        again = Recording()
+        res2 = runner.run_study(_row_of_mapping, off, design, again, j, cfg=cfg)
+        assert again.ran == [] and res2.resumed == 3
+        assert [r["m_a"] for r in res2.rows] == [-24.0, -18.0, -12.0]
+        # a key that changes the numbers is part of the key: run again
+        moved = {**data, "step": {**data["step"], "horizon": 10.0}}
+        third = Recording()
+        res3 = runner.run_study(_row_of_mapping, moved, design, third, j, cfg=cfg)
+    assert len(third.ran) == 3 and res3.resumed == 0
+    assert config_mod.computed(data) == config_mod.computed(off)
+    assert "paper_table2" not in config_mod.computed(data) and "pam" in config_mod.computed(data)
 
 
 class Losing:

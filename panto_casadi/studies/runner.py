@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+from .. import config as config_mod
 from ..pool import WorkerLost
 from .design import Design, fingerprint, variant
 from .journal import Journal
@@ -132,7 +133,8 @@ def run_study(task: Task, data: dict, design: Design, engine, journal: Journal |
     results, resumed = execute(
         task, [(c, jit) for c in configs], engine, crashed,
         on_done=(lambda i, r: on_done(i, row_of(i, r))) if on_done else None,
-        keys=[fingerprint(c) for c in configs], journal=journal, values=vals,
+        keys=[fingerprint(config_mod.computed(c)) for c in configs], journal=journal,
+        values=vals,
         on_start=on_start, check=check)
     rows = [row_of(i, r) for i, r in enumerate(results)]
     return StudyRun(design=design, rows=rows, resumed=resumed, wall_s=time.perf_counter() - t0)
