@@ -54,7 +54,13 @@ def _same(ref, cmp, force_tol, disp_tol):
     assert np.abs(cmp.force - ref.force).max() <= force_tol
     for k in ("panhead", "wire", "uplift"):
         assert np.abs(getattr(cmp, k) - getattr(ref, k)).max() <= disp_tol, k
-    assert np.array_equal(cmp.slack, ref.slack)
+    # The number of slack droppers at each step, not bit for bit: the two loops are different
+    # code (the C loop's sums against SciPy's sparse LU and the BLAS kernels OpenBLAS picks for
+    # the CPU), so a dropper on its slack threshold to within rounding may be slack in one and
+    # taut in the other for a step (its tension there is ~0, so the forces above still agree).
+    # At most one dropper, in at most 0.2 % of the steps (none on the machines run so far).
+    diff = np.abs(cmp.slack.astype(int) - ref.slack.astype(int))
+    assert diff.max(initial=0) <= 1 and np.count_nonzero(diff) <= max(1, 0.002 * diff.size)
     assert cmp.diagnostics["unsettled_steps"] == ref.diagnostics["unsettled_steps"]
     s_ref, s_cmp = statistics(ref), statistics(cmp)
     for k in STAT_KEYS:

@@ -57,7 +57,12 @@ def test_compiled_prm_simulation_equals_the_virtual_machine():
         x0 = [0.0, y2_static_eq15(p.m_b, p.K_d, 100.0), 0.0, 0.0]
         u = [F_ext_eq15(p.m_a, p.m_b, 100.0), 80.0]
         X = np.asarray(run(x0, u, tr["Phi"], tr["Gamma"], p.F_c, h))
-        np.testing.assert_array_equal(y, np.concatenate([[0.0], X[0]]))
+        # To rounding, not bit for bit: generated C compiled by the system's gcc against
+        # CasADi's virtual machine is two code paths that agree exactly only while the compiler
+        # keeps every operation as written (on x86-64 at -O2 it does; where it contracts
+        # a * b + c into one fused multiply-add, e.g. aarch64, the last bits move).
+        np.testing.assert_allclose(y, np.concatenate([[0.0], X[0]]), rtol=0,
+                                   atol=1e-12 * np.ptp(y))
 
 
 def test_damped_and_undamped_side_by_side_equal_the_single_runs(dsa150):
