@@ -88,8 +88,10 @@ class DaskEngine:
             raise InputError(f"--scheduler {address}: cannot connect ({_line(e)})") from None
         try:
             self.client.wait_for_workers(1, timeout=timeout)
-            # The tasks are this package's functions: every worker must be able to import it.
-            self.client.run(exec, "import panto_casadi.studies.runner")
+            # The tasks are the pipeline layer's functions (pipeline.run_variant, the
+            # optimizer's evaluations): every worker must be able to import the pipeline and
+            # what it needs (CasADi, SciPy). A name in a string: nothing is imported here.
+            self.client.run(exec, "import panto_casadi.pipeline")
         except Exception as e:
             self.close()
             what = ("no worker joined" if isinstance(e, TimeoutError)
