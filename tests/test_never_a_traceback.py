@@ -69,7 +69,9 @@ def _mutate_config(data: dict, path: tuple, value, delete: bool) -> dict:
 def _mutate_csv(lines: list[str], edits) -> str:
     lines = list(lines)
     for kind, i, text in edits:
-        i = i % len(lines)
+        if not lines and kind != "insert":  # every line deleted: an empty file stays empty
+            continue
+        i = i % len(lines) if lines else 0
         if kind == "delete":
             del lines[i]
         elif kind == "insert":
