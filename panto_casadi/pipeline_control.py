@@ -45,6 +45,7 @@ from .controller.plants import ActuatedChainPantograph
 from .errors import InputError
 from .models.chain import Chain
 from .models.prm import PRMParams
+from .models.steady import PAMSetup
 
 Log = Callable[[str], None]
 
@@ -91,6 +92,9 @@ class ControlResult:
     runs: tuple[ControlRun, ...] = ()
     sensitivity: tuple[dict, ...] = ()
     """The check per speed of the PAM runs (:func:`sensitivity_check`)."""
+    pam: PAMSetup | None = None
+    """The config's PAM and operating point, built once (None for a measured config): what
+    the command's export of the PRM takes."""
 
     def to_json(self) -> dict:
         """control.json."""
@@ -332,7 +336,8 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
     log(f"built c/controller.c, ctrl_law.c and {c_code.LIBRARY}; ctrl_step "
         f"{timing['median_ns']:.0f} ns (median of {timing['reps']} x {timing['calls']})")
     if case is None:
-        return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files))
+        return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files),
+                             pam=setup)
     span = case.catenary.span_length
     dropper = float(np.mean(np.diff(case.catenary.droppers.positions)))
     log(f"sensitivity check at {len(speeds)} speeds ({stab['corners']} corners of the model "
@@ -392,4 +397,5 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
     return ControlResult(design=g, stability=stab, timing=timing, files=tuple(files),
                          catenary=catenary, reference_design=g_ref,
                          reference_stability=stab_ref, panhead_design=g_pan,
-                         panhead_stability=stab_pan, runs=tuple(runs), sensitivity=tuple(sens))
+                         panhead_stability=stab_pan, runs=tuple(runs), sensitivity=tuple(sens),
+                         pam=setup)

@@ -1,7 +1,7 @@
 """``python -m panto_casadi.study CONFIG --vary KEY=LO:HI:N ...`` (a grid) or ``--spread KEY=±P%
 ... --samples N`` (a sample): how each design choice moves the identified PRM.
 
-Every variant runs the whole chain (:func:`panto_casadi.studies.runner.run_variant`) on the local
+Every variant runs the whole chain (:func:`panto_casadi.pipeline.run_variant`) on the local
 process pool or a Dask cluster (:mod:`panto_casadi.studies.engines`); results are journaled as
 they arrive (:mod:`panto_casadi.studies.journal`), so a study that was interrupted resumes with
 the same command. The sensitivities and figure come from :mod:`panto_casadi.studies.report`.
@@ -15,11 +15,10 @@ if __name__ == "__main__":  # python -m: the signal handlers first, then the hea
     launch("study")  # imports this module as panto_casadi.study, runs it and exits
 
 import os
-import re
 
 from . import config as config_mod
 from . import fileio, outputs, pipeline
-from .cli import check_interrupt, default_out, entry_point, parser
+from .cli import check_interrupt, default_out, entry_point, parser, whole_number
 from .errors import InputError
 from .reports import study as tables
 from .reports import wrote
@@ -27,7 +26,7 @@ from .studies import design as design_mod
 from .studies import engines, report
 from .studies.journal import NAME as JOURNAL_NAME
 from .studies.journal import Journal
-from .studies.runner import FIELDS, run_study
+from .studies.runner import FIELDS
 
 DESCRIPTION = """\
 Run the identification of the pantograph in CONFIG for many variants of its config and report
@@ -66,20 +65,6 @@ A progress bar with the ETA goes to stderr, the summary to stdout.
 Exit status: 0 all variants ok, 1 some failed (their rows say why), 2 bad input (nothing
 written), 3 all failed, 130/143 interrupted (the journal keeps what was done)."""
 
-_INT = re.compile(r"^\s*[-+]?\d+\s*$")
-
-
-def _integer(text: str | None, option: str, low: int) -> int | None:
-    if text is None:
-        return None
-    if not _INT.match(text):
-        raise InputError(f"{option}: expected a whole number, got {text!r}")
-    value = int(text)
-    if value < low:
-        raise InputError(f"{option}: must be >= {low}, got {value}")
-    return value
-
-
 def main(argv=None) -> int:
     p = parser("python -m panto_casadi.study", DESCRIPTION,
                quiet_help="no progress bar on stderr")
@@ -103,7 +88,7 @@ def main(argv=None) -> int:
                    help="local processes, one variant each (default: all cores, here "
                         f"{os.cpu_count()}); 1 runs in this process")
     args = p.parse_args(argv)
-    workers = _integer(args.workers, "--workers", 1)
+    workers = whole_number(args.workers, "--workers", 1)
     if args.scheduler is not None:
         if workers is not None:
             raise InputError("--workers: the cluster's workers run a --scheduler study; give "
@@ -116,8 +101,8 @@ def main(argv=None) -> int:
         raise InputError("pam: missing (a study simulates the PAM of each variant)")
     pipeline.check_step_size(cfg)
     design = design_mod.from_options(cfg, args.vary, args.spread,
-                                     _integer(args.samples, "--samples", 1), args.sampling,
-                                     _integer(args.seed, "--seed", 0))
+                                     whole_number(args.samples, "--samples", 1), args.sampling,
+                                     whole_number(args.seed, "--seed", 0))
     data = config_mod.read_yaml(args.config)
     data["name"] = cfg.name  # the variants keep the pantograph's name, whatever their source
     out = args.out or default_out(args.config, cfg.name)
@@ -134,8 +119,8 @@ def main(argv=None) -> int:
             def done(i: int, row: dict) -> None:
                 bar[0].advance(f"variant {i}: {row['status']}")
 
-            res = run_study(data, design, engine, journal, on_done=done, cfg=cfg,
-                            on_start=started, check=check_interrupt)
+            res = pipeline.run_study(data, design, engine, journal, on_done=done, cfg=cfg,
+                                     on_start=started, check=check_interrupt)
             sens = report.sensitivities(design, res.rows)
             fileio.write_rows(folder.dir / "study.csv", ("variant", *design.keys, *FIELDS),
                               res.rows)

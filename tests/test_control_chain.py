@@ -149,8 +149,7 @@ def test_a_stiff_middle_spring_reduces_the_three_mass_design_to_the_two_mass_one
 @pytest.mark.parametrize("location", ACTUATORS)
 def test_the_chain_controller_in_c_is_the_function_python_evaluates(tmp_path, location):
     g = design(DSA380, 120.0, contact_stiffness=K0, **ACTUATORS[location])
-    files = c_code.write(g, tmp_path / "c")
-    assert not any(p.name.startswith("prm") for p in files)
+    c_code.write(g, tmp_path / "c")
     assert "#define CTRL_N_X 6" in (tmp_path / "c" / "controller.h").read_text()
     c = c_code.CController(c_code.compile_library(tmp_path / "c", tmp_path / "l.so"))
     py = PyController(g)

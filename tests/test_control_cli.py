@@ -13,10 +13,11 @@ import yaml
 from conftest import DSA150, ROOT, in_process
 from prm_reference import TABLE2
 
-from panto_casadi import control
+from panto_casadi import config, control, pipeline
 from panto_casadi.catenary.stats import STAT_KEYS
 from panto_casadi.codegen.c_export import STRICT_FLAGS
 from panto_casadi.compiled import compiler
+from panto_casadi.models.prm import PRMParams
 
 CATENARY = ROOT / "configs" / "catenary_en50318.yaml"
 DSA380 = ROOT / "configs" / "dsa380_frf.yaml"
@@ -92,6 +93,26 @@ def test_command_writes_the_controller_and_the_passive_active_table(closed_loop_
 
 
 @needs_cc
+def test_the_controllers_prm_is_the_exports(closed_loop_run, tmp_path):
+    """The PRM's C beside the controller is the export's artefact (codegen.export), not a
+    second writer's: the same files as the export command gives for the config and PRM."""
+    p, out = closed_loop_run
+    assert p.returncode == 0, p.stderr
+    exported = pipeline.export(config.load(DSA150), PRMParams(**TABLE2.__dict__),
+                               tmp_path / "export")
+    names = {f.relative_to(tmp_path / "export").as_posix() for f in exported}
+    assert {"c/prm.c", "c/prm_params.h", "c/pam.c", "libpanto_models.so",
+            "prm_step.casadi"} <= names
+    for name in names - {"libpanto_models.so"}:
+        assert (out / name).read_bytes() == (tmp_path / "export" / name).read_bytes(), name
+    assert (out / "libpanto_models.so").is_file()
+    for sub in ("reference", "reference_panhead"):
+        for name in ("c/prm.c", "c/prm_params.h", "libpanto_models.so", "prm_step.casadi"):
+            assert (out / sub / name).is_file(), f"{sub}/{name}"
+    assert not (out / "reference" / "c" / "pam.c").exists()  # a lumped chain: no PAM
+
+
+@needs_cc
 def test_the_readme_embedding_example_compiles_and_runs(closed_loop_run, tmp_path):
     _, out = closed_loop_run
     readme = (ROOT / "README.md").read_text()
@@ -136,6 +157,9 @@ def test_a_three_mass_chain_result_is_the_design_model_and_the_plant(tmp_path):
     assert d["stability"]["corners"] == 512
     assert d["stability"]["worst_spectral_radius_pm20"] < 1.0
     assert "#define CTRL_N_X 6" in (out / "c" / "controller.h").read_text()
+    # beside it the chain's export, as python -m panto_casadi.export writes it
+    assert "CHAIN_N 3" in (out / "c" / "chain_params.h").read_text()
+    assert not (out / "c" / "prm.c").exists()
     (run,) = r["runs"]
     assert (run["plant"], run["actuator"], run["speed_kmh"]) == ("chain", "frame", 160)
     assert run["active"]["std_N"] < 0.8 * run["passive"]["std_N"]
