@@ -2,6 +2,9 @@
 
 Modules, one concept each:
 
+- :mod:`.model`: the lumped pantograph it is designed on, the PRM or an N-mass chain (a
+  three-mass fit), in one view (roles: frame = lowest mass, panhead, the mass below it);
+- :mod:`.plants`: the identified chain as the closed loop's plant, with an actuator;
 - :mod:`.options`: what the controller is designed for (actuator, sensors, weights), as frozen
   dataclasses with a unit under every field and one ``validate()``;
 - :mod:`.observer`: the state estimator, a Kalman filter whose prediction step is the exported

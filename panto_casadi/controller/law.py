@@ -40,7 +40,11 @@ between the harmonics, where a periodic line does not excite.
 Phi, Gamma = prm_transition(p, Ts) and every gain are constants of the Function (numbers of the
 design). State vector (the order of the C ``ctrl_state``'s fields)::
 
-    state = [x- (4), d-, a, buffer (max(D, 1)), z, f_lp, psi (2 K), u_prev, F_ref]
+    state = [x- (4; 2 N for an N-mass chain), d-, a, buffer (max(D, 1)), z, f_lp, psi (2 K),
+             u_prev, F_ref]
+
+For a chain design (:mod:`.model`) x is the chain's [q; q'] from the panhead down, y1 its
+lowest mass, and the prediction the chain's own ``chain_advance``.
 
 A measurement that is not finite leaves the state untouched and repeats the last command
 (status 1): that check is the wrapper's (the C ``ctrl_step``, :meth:`PyController.step`), not
