@@ -128,6 +128,18 @@ def check_step_size(cfg: Config) -> None:
                          "1 ms sample resolves the pantograph's modes")
 
 
+def check_variants(cfg: Config, what: str) -> None:
+    """Refuse a config whose variants a study or the optimizer (``what``) cannot build: no PAM,
+    an over-long step test, or a fit other than the time domain's, which is what both
+    identify every variant with."""
+    if cfg.pam is None:
+        raise InputError(f"pam: missing ({what})")
+    check_step_size(cfg)
+    if cfg.domain != "time":
+        raise InputError(f"identify.domain: {cfg.domain!r}, but every variant is identified in "
+                         "the time domain; set identify.domain: time")
+
+
 def check_fit_size(cfg: Config, t_end: float, n_samples: int, dt: float) -> None:
     """Refuse an identification of a record of ``n_samples`` every ``dt`` [s] over ``t_end``
     [s] whose size is out of bounds, naming the likely cause."""

@@ -97,9 +97,7 @@ def main(argv=None) -> int:
             raise InputError(f"--scheduler: needs dask.distributed, which is not installed; "
                              f"{engines.INSTALL_HINT}")
     cfg = config_mod.load(args.config)
-    if cfg.pam is None:
-        raise InputError("pam: missing (a study simulates the PAM of each variant)")
-    pipeline.check_step_size(cfg)
+    pipeline.check_variants(cfg, "a study simulates the PAM of each variant")
     design = design_mod.from_options(cfg, args.vary, args.spread,
                                      whole_number(args.samples, "--samples", 1), args.sampling,
                                      whole_number(args.seed, "--seed", 0))

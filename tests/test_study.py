@@ -401,3 +401,28 @@ def test_help_explains_every_option(capsys):
                 "--workers", "--out", "--quiet", "study.csv", "study.json", "study.png",
                 "study.journal.jsonl", "KEY=LO:HI:N", "10,000", "Exit status"):
         assert opt in out, opt
+
+
+@pytest.mark.parametrize("command", ["study", "optimize"])
+@pytest.mark.parametrize("domain", ["frequency", "both"])
+def test_a_config_fitted_in_frequency_is_refused_not_identified_in_time(tmp_path, capfd, command,
+                                                                        domain):
+    # every variant is identified in the time domain: a config that asks for another fit is
+    # refused in one line naming the key, before any work and with nothing written
+    from conftest import in_process
+
+    from panto_casadi import optimize
+
+    text = Path(DSA150).read_text() + f"\nidentify:\n  domain: {domain}\n"
+    cfg = tmp_path / "freq.yaml"
+    cfg.write_text(text)
+    main = study.main if command == "study" else optimize.main
+    extra = ["--vary", "pam.panhead_springs.D7=0.5:1.5:2"] if command == "study" else \
+        ["--vary", "pam.panhead_springs.D7=0.5:1.5", "--catenary", "configs/catenary_en50318.yaml",
+         "--speeds", "160"]
+    code, out, err = in_process(capfd, main, cfg, *extra, "--out", tmp_path / "o")
+    assert code == 2, err
+    assert err.strip().splitlines() == [f"error: identify.domain: '{domain}', but every variant "
+                                        "is identified in the time domain; set identify.domain: "
+                                        "time"]
+    assert not (tmp_path / "o").exists()
