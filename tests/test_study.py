@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from conftest import DSA150
 
+from panto_casadi import config as config_mod
 from panto_casadi import pool, study
 from panto_casadi.cli import run
 from panto_casadi.errors import InputError
@@ -244,6 +245,37 @@ def test_execute_runs_only_what_the_journal_lacks(tmp_path):
     assert len(j.path.read_text().splitlines()) == 1 + 3
 
 
+def _row_of_mapping(data, _jit):
+    """A stand-in variant task: its row says which step force it was given."""
+    return {**runner.failed_row(""), "status": "ok", "m_a": float(data["step"]["delta_Fy"])}
+
+
+def test_a_reporting_flag_is_not_part_of_a_variants_journal_key(tmp_path):
+    # paper_table2 changes the identify report only: toggled, the study resumes every variant
+    data = config_mod.read_yaml(DSA150)
+    data["name"] = "dsa150"
+    cfg = config_mod.from_dict(data)
+    design = dm.grid([dm.parse_vary(cfg, "step.delta_Fy=-24:-12:3")])
+    assert data["paper_table2"] is True
+    with Journal(tmp_path / "j.jsonl") as j:
+        first = Recording()
+        res = runner.run_study(_row_of_mapping, data, design, first, j, cfg=cfg)
+    assert len(first.ran) == 3 and res.resumed == 0
+    off = {**data, "paper_table2": False}
+    with Journal(tmp_path / "j.jsonl") as j:
+        again = Recording()
+        res2 = runner.run_study(_row_of_mapping, off, design, again, j, cfg=cfg)
+        assert again.ran == [] and res2.resumed == 3
+        assert [r["m_a"] for r in res2.rows] == [-24.0, -18.0, -12.0]
+        # a key that changes the numbers is part of the key: run again
+        moved = {**data, "step": {**data["step"], "horizon": 10.0}}
+        third = Recording()
+        res3 = runner.run_study(_row_of_mapping, moved, design, third, j, cfg=cfg)
+    assert len(third.ran) == 3 and res3.resumed == 0
+    assert config_mod.computed(data) == config_mod.computed(off)
+    assert "paper_table2" not in config_mod.computed(data) and "pam" in config_mod.computed(data)
+
+
 class Losing:
     """An engine whose workers die on every attempt of the task with argument 2."""
 
@@ -369,3 +401,28 @@ def test_help_explains_every_option(capsys):
                 "--workers", "--out", "--quiet", "study.csv", "study.json", "study.png",
                 "study.journal.jsonl", "KEY=LO:HI:N", "10,000", "Exit status"):
         assert opt in out, opt
+
+
+@pytest.mark.parametrize("command", ["study", "optimize"])
+@pytest.mark.parametrize("domain", ["frequency", "both"])
+def test_a_config_fitted_in_frequency_is_refused_not_identified_in_time(tmp_path, capfd, command,
+                                                                        domain):
+    # every variant is identified in the time domain: a config that asks for another fit is
+    # refused in one line naming the key, before any work and with nothing written
+    from conftest import in_process
+
+    from panto_casadi import optimize
+
+    text = Path(DSA150).read_text() + f"\nidentify:\n  domain: {domain}\n"
+    cfg = tmp_path / "freq.yaml"
+    cfg.write_text(text)
+    main = study.main if command == "study" else optimize.main
+    extra = ["--vary", "pam.panhead_springs.D7=0.5:1.5:2"] if command == "study" else \
+        ["--vary", "pam.panhead_springs.D7=0.5:1.5", "--catenary", "configs/catenary_en50318.yaml",
+         "--speeds", "160"]
+    code, out, err = in_process(capfd, main, cfg, *extra, "--out", tmp_path / "o")
+    assert code == 2, err
+    assert err.strip().splitlines() == [f"error: identify.domain: '{domain}', but every variant "
+                                        "is identified in the time domain; set identify.domain: "
+                                        "time"]
+    assert not (tmp_path / "o").exists()
