@@ -15,7 +15,7 @@ import scipy.sparse.linalg as spla
 from prm_reference import TABLE2
 from test_catenary import _short_case
 
-from panto_casadi.catenary import compiled_loop
+from panto_casadi.catenary import compiled_loop, solver
 from panto_casadi.catenary.coupling import LumpedChain
 from panto_casadi.catenary.model import build_model
 from panto_casadi.catenary.newmark import BandedCholesky
@@ -217,3 +217,13 @@ def test_the_general_damping_path_equals_the_python_loop(line, monkeypatch):
                            x_end=60.0)
     assert ref.slack.max() > 0
     _same(ref, cmp, 1e-6, 1e-10)
+
+
+def test_a_band_too_wide_for_the_blocks_keeps_the_python_loop(line, monkeypatch):
+    case, model = line
+    monkeypatch.setattr(solver, "block_size", lambda kb: None)
+    r = simulate(case, LumpedChain.from_config(case.pantograph), 300.0, model=model, x_end=5.0)
+    assert not r.diagnostics["compiled"]
+    with pytest.raises(SolverError, match="wider than"):
+        simulate(case, LumpedChain.from_config(case.pantograph), 300.0, model=model, x_end=5.0,
+                 compiled=True)

@@ -33,7 +33,7 @@ import scipy.sparse.linalg as spla
 
 from ..errors import SolverError
 from . import guards
-from .compiled_loop import CompiledLoop, trial_of
+from .compiled_loop import BLOCK_MAX, CompiledLoop, block_size, trial_of
 from .config import KMH, CatenaryCase, check_speed
 from .coupling import Pantograph, solve_contact
 from .model import CatenaryModel, build_model
@@ -452,6 +452,12 @@ def simulate_train(case: CatenaryCase, pantographs: Sequence[Pantograph], speed_
     report = max(1, n_steps // 10)
     trials = [trial_of(p, dt, compiled) for p in pantographs]
     trials = trials if all(tr is not None for tr in trials) else None
+    if trials is not None and block_size(stepper.newmark.factor.bandwidth) is None:
+        if compiled:  # a band wider than the C loop's blocks: the Python loop only
+            raise SolverError(f"compiled interaction loop: the catenary's half-bandwidth "
+                              f"{stepper.newmark.factor.bandwidth} is wider than the "
+                              f"{BLOCK_MAX} its blocks hold")
+        trials = None
     t_loop = time.perf_counter()
     if trials is not None:
         loop = CompiledLoop(stepper, trials, np.stack([e for e, _, _ in shapes], axis=1),
