@@ -169,19 +169,19 @@ AI void recur(v8 *t, const double *C, const double *prev, cint kb, int nv)
 
 typedef long long v8i __attribute__((vector_size(VL * sizeof(long long))));
 /* The same for one vector per block with the previous block in a register: prev_j is its
- * lane first + j, broadcast by a permutation (a store and reloads would wait for the store). */
+ * lane first + j, broadcast by a permutation (a store and reloads would wait for the store).
+ * The loop runs over the 8 lanes, so that every permutation is a constant one (which each
+ * instruction set has an instruction for); the two sums split by the lane's parity. */
 AI v8 recur1(v8 t, const double *C, v8 pv, cint first, cint kb)
 {
     v8 o = (v8){0};
-    const v8i one = (v8i){1, 1, 1, 1, 1, 1, 1, 1};
-    v8i ia = one * first, ib = ia + one;
-    for (cint j = 0; j + 1 < kb; j += 2) {
-        t -= ld(C + j * VL) * __builtin_shuffle(pv, ia);
-        o += ld(C + (j + 1) * VL) * __builtin_shuffle(pv, ib);
-        ia += 2 * one;
-        ib += 2 * one;
+    for (int l = 0; l < VL; ++l) {
+        const cint j = l - first;
+        if (j < 0 || j >= kb) continue;
+        const v8i il = {l, l, l, l, l, l, l, l};
+        const v8 c = ld(C + j * VL) * __builtin_shuffle(pv, il);
+        if (l & 1) o += c; else t -= c;
     }
-    if (kb & 1) t -= ld(C + (kb - 1) * VL) * __builtin_shuffle(pv, ia);
     return t - o;
 }
 
