@@ -106,7 +106,7 @@ def main(argv=None) -> int:
         check_interrupt()
         failed = runfiles.failure(result)
         if failed is not None:
-            figures.close()  # nothing more drawn into a folder that is not published
+            figures.close(stop=True)  # nothing more drawn into a folder that is not published
             folder.fail(failed[0], detail={"result": failed[1]})
             print(f"error: {failed[0]}; recorded in {folder.out}/{outputs.FAILURE}",
                   file=sys.stderr)

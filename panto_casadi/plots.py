@@ -16,6 +16,20 @@ def _plt():
     return plt
 
 
+def preload() -> None:
+    """Import matplotlib and draw one small figure with text and mathtext into memory: the
+    first figure of a process otherwise pays for loading pyplot and the fonts (~0.5 s), which a
+    worker can do while the run computes (:class:`panto_casadi.runfiles.Figures`)."""
+    import io
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(1, 1))
+    ax.set_xlabel(r"$\alpha_1$ [deg]")
+    ax.set_title("0")
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+    plt.close(fig)
+
+
 def _margins(fig, left_in: float = 0.95, hspace: float = 0.12) -> None:
     """Fixed margins in inches (axis labels, tick labels, a title line): the layout a tight
     bounding box would find for these figures, without the extra draw that measuring it costs

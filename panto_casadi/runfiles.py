@@ -43,10 +43,13 @@ class Figures:
 
     A figure costs 0.1-0.5 s of matplotlib per panel (more on a loaded machine), and the PAM's
     figures do not depend on the identification: submitted when their data exist, they are
-    drawn on the second core during the solve. ``enabled=False`` (``--no-figures``) draws
-    none; ``concurrent=False``, or no fork start method (not Linux), draws each in turn at
-    :meth:`submit`. :meth:`wait` before the run folder is published; use as a context manager
-    so that the worker ends with the run, whatever happens.
+    drawn on the second core during the solve. The worker starts when the context is entered
+    and loads matplotlib and its fonts at once (:func:`plots.preload`, ~0.5 s), beside the
+    PAM's simulation, so that the first figure is drawn as soon as its data exist.
+    ``enabled=False`` (``--no-figures``) draws none; ``concurrent=False``, or no fork start
+    method (not Linux), draws each in turn at :meth:`submit`. :meth:`wait` before the run
+    folder is published; use as a context manager so that the worker ends with the run,
+    whatever happens (on an error it is stopped, not waited for).
     """
 
     def __init__(self, enabled: bool = True, concurrent: bool = True):
@@ -55,6 +58,12 @@ class Figures:
         self._pool: ProcessPoolExecutor | None = None
         self._jobs: list[Future] = []
 
+    def _start(self) -> None:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
+                                             initializer=_worker_init)
+            self._jobs.append(self._pool.submit(plots.preload))
+
     def submit(self, name: str, path: Path, *args) -> None:
         """Draw plots.<name>(*args) into ``path``."""
         if not self.enabled:
@@ -62,9 +71,7 @@ class Figures:
         if not self.concurrent:
             _render(name, path, args)
             return
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
-                                             initializer=_worker_init)
+        self._start()
         self._jobs.append(self._pool.submit(_render, name, path, args))
 
     def wait(self) -> None:
@@ -73,16 +80,26 @@ class Figures:
         for job in jobs:
             job.result()
 
-    def close(self) -> None:
+    def close(self, stop: bool = False) -> None:
+        """End the worker: after its figures, or at once with ``stop`` (nothing more is
+        drawn)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+            pool, self._pool = self._pool, None
+            if stop:
+                # e.g. a bad input found after the worker started: do not wait for its
+                # preload; the folder is not published.
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    proc.terminate()
+            pool.shutdown(wait=True, cancel_futures=True)
+            self._jobs = []
 
     def __enter__(self) -> Figures:
+        if self.enabled and self.concurrent:
+            self._start()
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(stop=exc_type is not None)
 
 
 def _inline() -> Figures:

@@ -220,7 +220,8 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
     lam_x0 = np.zeros_like(x0)
     lam_g0 = np.zeros(nlp2.lbg.size)
     for i, sigma in enumerate(options.sigmas):
-        solver = nlp2.cold if i == 0 else nlp2.warm
+        last = i == len(options.sigmas) - 1
+        solver = nlp2.cold if i == 0 else nlp2.warm if last else nlp2.mid
         sol, status = run.solve(2, solver, sigma=sigma, x0=x0, lam_x0=lam_x0, lam_g0=lam_g0,
                                 lbx=nlp2.lbx, ubx=nlp2.ubx, lbg=nlp2.lbg, ubg=nlp2.ubg)
         if status not in _IPOPT_OK:

@@ -119,9 +119,11 @@ class StageNLP:
 
     layout: Layout
     cold: ca.Function
-    """IPOPT from the seed (for a homotopy of several relaxations to ``HOMOTOPY_TOL``)."""
+    """IPOPT from the seed (in a homotopy of several relaxations to ``HOMOTOPY_TOL``)."""
     warm: ca.Function
-    """IPOPT warm-started in primal and dual variables (the homotopy's later steps)."""
+    """IPOPT warm-started in primal and dual variables (the homotopy's last step)."""
+    mid: ca.Function
+    """As ``warm``, to ``MID_TOL`` (the homotopy's steps between the first and the last)."""
     lbx: np.ndarray
     ubx: np.ndarray
     lbg: np.ndarray
@@ -161,12 +163,21 @@ class StageNLP:
 #: IPOPT tol of the homotopy's first solve when more relaxations follow [-]. That solve only
 #: has to find the stick-slip pattern for the next, warm-started one; converging it to tol
 #: 1e-8 took twice the iterations (28 instead of 14 on the dsa150) for a start the next solve
-#: cannot tell apart (its answer changed by 1e-11 relative).
-HOMOTOPY_TOL = 1e-4
+#: cannot tell apart (its answer changed by 1e-11 relative); 1e-3 takes 13 and leaves the
+#: final NLP answer within 2e-11 of 1e-4's.
+HOMOTOPY_TOL = 1e-3
+
+#: IPOPT tol of the homotopy's steps between the first and the last [-]. They start the last
+#: solve, which needs a well-centred iterate more than an exact one: at 1e-4 the last solve
+#: took 45 iterations instead of 18, at 1e-6 it takes 14-16 and the step itself 18 instead of
+#: 22 (dsa150; the final NLP answer within 2e-11 of the tight homotopy's).
+MID_TOL = 1e-6
 
 
-def ipopt_options(o: IdentifyOptions, warm: bool, loose: bool = False) -> dict:
-    tol = max(o.tol, HOMOTOPY_TOL) if loose else o.tol
+def ipopt_options(o: IdentifyOptions, warm: bool, tol: float | None = None) -> dict:
+    """IPOPT's options for ``o``; ``warm``: warm-started in primal and dual variables; ``tol``
+    (a homotopy's early solves) loosens ``o.tol`` to it."""
+    tol = o.tol if tol is None else max(o.tol, tol)
     opts = {
         "ipopt.tol": tol,
         "ipopt.acceptable_tol": max(o.acceptable_tol, tol),
@@ -184,6 +195,12 @@ def ipopt_options(o: IdentifyOptions, warm: bool, loose: bool = False) -> dict:
     if o.linear_solver == "mumps":
         # QAMD ordering copes with the few dense rows the parameters add to the KKT matrix.
         opts["ipopt.mumps_pivot_order"] = 6
+        # No MUMPS scaling: the NLP is scaled already (states by their ranges, parameters by
+        # their starting values), and the automatic choice (a maximum-transversal permutation
+        # and scaling in every solve's analysis) was 9 % of a 22-iteration solve's machine
+        # instructions (callgrind: 2.43e9 -> 2.20e9), for the same iterations.
+        opts["ipopt.mumps_scaling"] = 0
+        opts["ipopt.mumps_permuting_scaling"] = 0
     if warm:
         # Each homotopy step starts next to the solution: keep the iterate there instead of
         # pushing it into the interior with the default barrier parameter.
@@ -357,15 +374,22 @@ def _build(make, grid: Grid, ref: Reference, fixed: dict, theta_scale: np.ndarra
     G_vm = ca.vec(fun_vm.map(N)(Xp, Z, m_val, sigma))
     nlp_fun = ca.Function(f"{name}_nlp", [w, p], [f, G_vm], ["x", "p"], ["f", "g"])
     solvers = {}
-    for warm in (False, True) if warm_start else (False,):
-        # a homotopy's first solve is loose when more solves follow it
-        opts = ipopt_options(o, warm, loose=warm_start and not warm and len(o.sigmas) > 1)
+    n_sig = len(o.sigmas) if warm_start else 1
+    # a homotopy's solves are loose while more solves follow them, the last one is tight
+    kinds = {"cold": (False, HOMOTOPY_TOL if n_sig > 1 else None)}
+    if n_sig > 1:
+        kinds["warm"] = (True, None)
+    if n_sig > 2:
+        kinds["mid"] = (True, MID_TOL)
+    for kind, (warm, tol) in kinds.items():
+        opts = ipopt_options(o, warm, tol)
         opts.update(grad_f=grad_f, jac_g=jac_g, hess_lag=hess_lag)
-        solvers[warm] = ca.nlpsol(f"{name}_{'warm' if warm else 'cold'}", "ipopt",
-                                  {"x": w, "f": f, "g": G, "p": p}, opts)
+        solvers[kind] = ca.nlpsol(f"{name}_{kind}", "ipopt", {"x": w, "f": f, "g": G, "p": p},
+                                  opts)
     lbx = np.concatenate([np.full(n_th, 1.0 / o.bound_factor), np.tile(iv.lbz, N)])
     ubx = np.concatenate([np.full(n_th, o.bound_factor), np.tile(iv.ubz, N)])
-    return StageNLP(layout=L, cold=solvers[False], warm=solvers.get(True, solvers[False]),
+    return StageNLP(layout=L, cold=solvers["cold"], warm=solvers.get("warm", solvers["cold"]),
+                    mid=solvers.get("mid", solvers.get("warm", solvers["cold"])),
                     lbx=lbx, ubx=ubx, lbg=np.tile(iv.lbg, N), ubg=np.tile(iv.ubg, N),
                     theta_scale=np.asarray(theta_scale, dtype=float), nlp=nlp_fun,
                     jac_g=jac_g, hess_lag=hess_lag, grad_f=grad_f)

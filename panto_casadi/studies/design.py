@@ -30,7 +30,6 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import ndtri
 
 from ..config import Config
 from ..errors import InputError
@@ -45,6 +44,15 @@ _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
 
 
 # --------------------------------------------------------------------------- key paths
+
+
+def _ndtri(u):
+    """The standard normal quantile of ``u`` (scipy.special.ndtri). SciPy is imported here, by
+    the normal distribution's samples only: importing scipy.special takes ~0.25 s, and every
+    command that imports the pipeline (the identify command among them) would pay for it."""
+    from scipy.special import ndtri
+
+    return ndtri(u)
 
 
 @dataclass(frozen=True)
@@ -161,7 +169,7 @@ class Spread:
         x0, p = self.key.nominal, self.percent / 100
         if self.distribution == "uniform":
             return x0 * (1 + p * (2 * u - 1))
-        return x0 * (1 + p * ndtri(u))
+        return x0 * (1 + p * _ndtri(u))
 
     def describe(self) -> dict:
         return {"key": self.key.path, "nominal": self.key.nominal,
