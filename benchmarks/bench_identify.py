@@ -11,6 +11,11 @@ exponent <= 1.1); 80 s at 5 kHz identified in < 1 GiB. The machine is shared: me
 quoted and process CPU times beside the wall times.
 
     python benchmarks/bench_identify.py [--runs 5] [--no-baseline] [--quick] [--no-scaling]
+        [--levers] [--compare REV]
+
+--levers: each solver lever of issue #20 reverted on its own, interleaved with today's options
+in the same process (CPU time, iterations, the values' change). --compare REV: the command of
+git revision REV (a temporary worktree) and this checkout's, interleaved, start to exit.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import cProfile
 import dataclasses
 import io
 import json
+import os
 import pstats
 import resource
 import statistics
@@ -29,14 +35,20 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from panto_casadi.launch import tune_for_small_matrices  # noqa: E402
+
+tune_for_small_matrices()  # as the identify command does, before NumPy loads
+
+import numpy as np  # noqa: E402
+
 sys.path.insert(0, str(ROOT / "tests"))  # the independent scipy PRM simulator
 
 from prm_reference import TABLE2, TruePRM, simulate_step  # noqa: E402
 
 from panto_casadi import config, pipeline  # noqa: E402
+from panto_casadi.estimation import nlp  # noqa: E402
 from panto_casadi.estimation.identify import identify  # noqa: E402
 from panto_casadi.estimation.reference import Reference, waveform_estimates  # noqa: E402
 from panto_casadi.simulation import pam_step  # noqa: E402
@@ -102,6 +114,104 @@ def figures_time(res, refs) -> float:
         fileio.save_figure(plots.frf(f, 1 / (1 + f), 1 / (1 + f), "frf"), out / "frf.png")
         write_pam_files(out, refs.pam, refs.damped_step)  # step, torques, coefficients
         return time.perf_counter() - t0
+
+
+def compare_command(cfg_path: Path, rev: str, runs: int, extra: tuple[str, ...] = ()) -> None:
+    """The command of revision ``rev`` (a temporary git worktree) and this checkout's,
+    interleaved run by run: wall, process CPU (with the figure worker), load average."""
+    with tempfile.TemporaryDirectory() as tmp:
+        old = Path(tmp) / "old"
+        subprocess.run(["git", "worktree", "add", "--detach", str(old), rev], cwd=ROOT,
+                       check=True, capture_output=True)
+        try:
+            rows = {"old": [], "new": []}
+            for _ in range(runs):
+                for name, root in (("old", old), ("new", ROOT)):
+                    env = {**os.environ, "PYTHONPATH": str(root)}
+                    with tempfile.TemporaryDirectory() as out:
+                        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                        t0 = time.perf_counter()
+                        p = subprocess.run([sys.executable, "-m", "panto_casadi.identify",
+                                            str(cfg_path), "--out", str(Path(out) / "o"),
+                                            "--quiet", *extra], capture_output=True, text=True,
+                                           cwd=root, env=env)
+                        wall = time.perf_counter() - t0
+                        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+                        if p.returncode != 0:
+                            raise SystemExit(f"{name} command failed: {p.stderr.strip()}")
+                        prm = json.loads((Path(out) / "o" / "result.json").read_text())["prm"]
+                    with open("/proc/loadavg") as f:
+                        load = f.read().split()[0]
+                    rows[name].append((wall, r1.ru_utime - r0.ru_utime + r1.ru_stime
+                                       - r0.ru_stime, float(load), prm))
+            for name, rr in rows.items():
+                dev = max(abs(rr[-1][3][n] / BEFORE_20[n] - 1) for n in NAMES)
+                print(f"  {name} ({rev if name == 'old' else 'this checkout'}): wall median "
+                      f"{statistics.median(r[0] for r in rr):.3f} s (min "
+                      f"{min(r[0] for r in rr):.3f}), CPU median "
+                      f"{statistics.median(r[1] for r in rr):.3f} s (min "
+                      f"{min(r[1] for r in rr):.3f}), load {min(r[2] for r in rr):.1f}-"
+                      f"{max(r[2] for r in rr):.1f}; values within {dev:.1e} of before #20")
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT,
+                           capture_output=True)
+
+
+# ------------------------------------------------------------------------------ the levers
+
+#: Issue #20's solver levers, each as the options that revert it: {solve kind: IPOPT options},
+#: kinds "all", "cold" (stage 1, and stage 2 without a homotopy), "first" (the homotopy's
+#: first solve), "mid" (its middle steps), "last" (its last step).
+LEVERS = {
+    "MUMPS automatic scaling": {"all": {"ipopt.mumps_scaling": 77,
+                                        "ipopt.mumps_permuting_scaling": 7}},
+    "one refinement step per solve": {"all": {"ipopt.min_refinement_steps": 1}},
+    "first solve to tol 1e-4": {"first": {"ipopt.tol": 1e-4, "ipopt.acceptable_tol": 1e-4}},
+    "middle solves to tol 1e-8": {"mid": {"ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-6}},
+}
+
+
+def _reverting(revert: dict):
+    """nlp.ipopt_options with ``revert``'s options laid over today's."""
+    today = nlp.ipopt_options
+
+    def options(o, warm, tol=None):
+        opts = today(o, warm, tol)
+        kind = ("mid" if tol else "last") if warm else ("first" if tol else "cold")
+        for k in ("all", kind):
+            opts.update(revert.get(k, {}))
+        return opts
+    return options
+
+
+def levers(cfg, refs, runs: int) -> None:
+    """Each lever reverted alone, and all of them, interleaved with today's options."""
+    every: dict = {}
+    for revert in LEVERS.values():
+        for kind, opts in revert.items():
+            every.setdefault(kind, {}).update(opts)
+    variants = {"today": {}, **LEVERS, "all four reverted": every}
+    rows = {name: [] for name in variants}
+    today = nlp.ipopt_options
+    try:
+        for _ in range(runs):
+            for name, revert in variants.items():
+                nlp.ipopt_options = _reverting(revert)
+                res, _, cpu = _timed(lambda: pipeline.identify(cfg, refs))
+                rows[name].append((cpu, res))
+    finally:
+        nlp.ipopt_options = today
+    with open("/proc/loadavg") as f:
+        load = " ".join(f.read().split()[:3])
+    print(f"  {'variant':44}{'CPU med':>9}{'min':>8}  iterations (stage 1; 2 ...)   change vs "
+          f"before #20   (load {load})")
+    for name, rr in rows.items():
+        res = rr[-1][1]
+        its = [s["iterations"] for s in res.solver["steps"] if s["stage"] < 3]
+        dev = max(abs(getattr(res.prm, n) / BEFORE_20[n] - 1) for n in NAMES)
+        cpus = [c for c, _ in rr]
+        print(f"  {name:44}{statistics.median(cpus):9.3f}{min(cpus):8.3f}  "
+              f"{str(its):30}{dev:.1e}")
 
 
 # ------------------------------------------------------------------------------ the profile
@@ -227,10 +337,29 @@ def main() -> None:
     ap.add_argument("--no-scaling", action="store_true", help="skip the scaling table")
     ap.add_argument("--quick", action="store_true",
                     help="development: 3 runs, no baseline, no 80 s at 5 kHz memory case")
+    ap.add_argument("--levers", action="store_true",
+                    help="only: each solver lever reverted alone, interleaved with today's")
+    ap.add_argument("--compare", metavar="REV",
+                    help="only: the command of git revision REV and this checkout's, "
+                         "interleaved (with and without figures)")
     ap.add_argument("--case", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.case:
         run_case(args.case)
+        return
+    if args.compare:
+        print(f"== the command, {args.compare} against this checkout, interleaved, "
+              f"{args.runs} runs each")
+        compare_command(args.config, args.compare, args.runs)
+        print("  --no-figures:")
+        compare_command(args.config, args.compare, args.runs, ("--no-figures",))
+        return
+    if args.levers:
+        cfg = config.load(args.config)
+        refs = pipeline.references(cfg)
+        pipeline.identify(cfg, refs)  # compiled pieces loaded
+        print(f"== solver levers on {args.config.name}, {args.runs} rounds, interleaved")
+        levers(cfg, refs, args.runs)
         return
     if args.quick:
         args.runs, args.no_baseline = min(args.runs, 3), True

@@ -7,9 +7,9 @@ With a ``measurement`` section the reference is the measured waveform instead of
 from __future__ import annotations
 
 if __name__ == "__main__":  # python -m: the signal handlers first, then the heavy imports
-    from .launch import launch
+    from .launch import identify
 
-    launch("identify")  # imports this module as panto_casadi.identify, runs it and exits
+    identify()  # imports this module as panto_casadi.identify, runs it and exits
 
 import dataclasses
 import sys

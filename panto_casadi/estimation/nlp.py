@@ -191,6 +191,11 @@ def ipopt_options(o: IdentifyOptions, warm: bool, tol: float | None = None) -> d
         # Lagrangian gradient over the whole horizon.
         "no_nlp_grad": True,
         "calc_lam_p": False,
+        # No iterative refinement unless the residual of the KKT solve asks for it (IPOPT
+        # still refines when it exceeds residual_ratio_max): the default extra back-solve
+        # and residual per search direction was 12 % of a stage-2 solve's instructions
+        # (callgrind 2.20e9 -> 1.92e9 for its 22 iterations), with the same iterations there.
+        "ipopt.min_refinement_steps": 0,
     }
     if o.linear_solver == "mumps":
         # QAMD ordering copes with the few dense rows the parameters add to the KKT matrix.
