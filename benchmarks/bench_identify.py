@@ -171,9 +171,8 @@ LEVERS = {
 }
 
 
-def _reverting(revert: dict):
-    """nlp.ipopt_options with ``revert``'s options laid over today's."""
-    today = nlp.ipopt_options
+def _reverting(today, revert: dict):
+    """``today``'s nlp.ipopt_options with ``revert``'s options laid over them."""
 
     def options(o, warm, tol=None):
         opts = today(o, warm, tol)
@@ -196,7 +195,7 @@ def levers(cfg, refs, runs: int) -> None:
     try:
         for _ in range(runs):
             for name, revert in variants.items():
-                nlp.ipopt_options = _reverting(revert)
+                nlp.ipopt_options = _reverting(today, revert)
                 res, _, cpu = _timed(lambda: pipeline.identify(cfg, refs))
                 rows[name].append((cpu, res))
     finally:

@@ -84,3 +84,40 @@ def test_polish_leaves_the_jacobian_the_intervals_compute(ref):
     own = uncertainty(out.prm, ref)
     np.testing.assert_array_equal(given.ci95, own.ci95)
     np.testing.assert_array_equal(given.std_hac, own.std_hac)
+
+
+def test_csv_writer_writes_what_the_csv_module_writes(tmp_path):
+    # fileio.write_csv formats each row with %r over Python floats; the reference is the csv
+    # module over repr strings, as before #20 (shortest repr, nan, inf, -0.0, ints as floats).
+    import csv
+    import io
+
+    from panto_casadi import fileio
+
+    rng = np.random.default_rng(5)
+    cols = [rng.standard_normal(300) * 10.0 ** k for k in (-9, 0, 7)]
+    cols[0][3], cols[1][4], cols[2][5] = np.nan, -np.inf, -0.0
+    cols.append(np.arange(300))  # integers, written as floats
+    header = ["t", "a b", "c,d", "e"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for row in zip(*cols):
+        w.writerow([repr(float(x)) for x in row])
+    fileio.write_csv(tmp_path / "x.csv", header, cols)
+    assert (tmp_path / "x.csv").read_text() == buf.getvalue()
+    fileio.write_csv(tmp_path / "one.csv", ["y"], [np.array([0.1, 2.0])])
+    assert (tmp_path / "one.csv").read_text() == "y\n0.1\n2.0\n"
+
+
+def test_the_identify_command_imports_no_scipy_matplotlib_dask_or_fmpy():
+    # Importing the main job's module must not pay for libraries only some paths need
+    # (scipy.special alone is ~0.25 s): they are imported where they are used.
+    import subprocess
+    import sys
+
+    code = ("import sys, panto_casadi.identify; print(sorted({m.split('.')[0] for m in "
+            "sys.modules} & {'scipy', 'matplotlib', 'dask', 'distributed', 'fmpy'}))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[]"
