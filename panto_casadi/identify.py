@@ -102,7 +102,7 @@ def main(argv=None) -> int:
         early = runfiles.EarlyFiles(folder.dir, figures)
         result = pipeline.run_identify(cfg, log, progress=_progress_line(log),
                                        on_references=early.references,
-                                       on_identified=early.identified)
+                                       on_identified=early.identified, on_frf=early.frf)
         check_interrupt()
         failed = runfiles.failure(result)
         if failed is not None:

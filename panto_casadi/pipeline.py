@@ -207,18 +207,23 @@ def identify(cfg: Config, refs: References,
                                options=cfg.identify, guess=guess(cfg), progress=progress)
 
 
-def validate(cfg: Config, refs: References, res: IdentifyResult,
-             log: Log = _quiet) -> Validation:
-    """Confidence intervals and, for a PAM reference, the frequency-response comparison."""
+def validate(cfg: Config, refs: References, res: IdentifyResult, log: Log = _quiet,
+             on_frf: Callable[[Config, frf_mod.FrequencyResponse], None] | None = None,
+             ) -> Validation:
+    """Confidence intervals and, for a PAM reference, the frequency-response comparison
+    (computed first, and handed to ``on_frf`` at once: its figure can be drawn while the
+    intervals are computed)."""
+    fr = None
+    if refs.pam is not None:
+        fr = frf_mod.frequency_response(refs.pam.model, refs.pam.op, res.prm)
+        if on_frf is not None:
+            on_frf(cfg, fr)
     log("confidence intervals (Gauss-Newton, finite-difference Jacobian)")
     if res.jacobian is not None:  # the polish's last Jacobian, at res.prm
         unc = uncertainty(res.prm, refs.damped, dt=cfg.identify.sim_dt,
                           rel_step=res.jacobian_rel_step, jacobian=(res.y_fit, res.jacobian))
     else:
         unc = uncertainty(res.prm, refs.damped, dt=cfg.identify.sim_dt)
-    fr = None
-    if refs.pam is not None:
-        fr = frf_mod.frequency_response(refs.pam.model, refs.pam.op, res.prm)
     return Validation(uncertainty=unc, frf=fr)
 
 
@@ -226,7 +231,9 @@ def run_identify(cfg: Config, log: Log = _quiet,
                  progress: Callable[[dict], None] | None = None,
                  on_references: Callable[[References], None] | None = None,
                  on_identified: Callable[[Config, References, IdentifyResult], None]
-                 | None = None) -> IdentifyRun | BothDomains | FrequencyFit:
+                 | None = None,
+                 on_frf: Callable[[Config, frf_mod.FrequencyResponse], None] | None = None,
+                 ) -> IdentifyRun | BothDomains | FrequencyFit:
     """The main job, in the config's ``identify.domain``:
 
     * time: references, identification and (when it succeeded) validation, an
@@ -236,12 +243,13 @@ def run_identify(cfg: Config, log: Log = _quiet,
     * frequency (a PAM, or a frequency_response config): :func:`identify_frequency`, a
       :class:`FrequencyFit`.
 
-    ``on_references(refs)`` and ``on_identified(cfg, refs, result)`` (time domain, and the time
-    part of both) are called as soon as the references and the identified PRM exist, so that
-    a caller can start on their files (figures in a worker) while the run goes on.
+    ``on_references(refs)``, ``on_identified(cfg, refs, result)`` and ``on_frf(cfg, frf)``
+    (time domain, and the time part of both) are called as soon as the references, the
+    identified PRM and its frequency-response comparison exist, so that a caller can start on
+    their files (figures in a worker) while the run goes on.
     """
     if cfg.domain == "both":
-        return run_both(cfg, log, progress, on_references, on_identified)
+        return run_both(cfg, log, progress, on_references, on_identified, on_frf)
     if cfg.domain == "frequency":
         return identify_frequency(cfg, log)
     refs = references(cfg, log)
@@ -250,7 +258,7 @@ def run_identify(cfg: Config, log: Log = _quiet,
     res = identify(cfg, refs, progress)
     if on_identified is not None:
         on_identified(cfg, refs, res)
-    val = validate(cfg, refs, res, log) if res.status == "ok" else None
+    val = validate(cfg, refs, res, log, on_frf) if res.status == "ok" else None
     return IdentifyRun(config=cfg, references=refs, result=res, validation=val)
 
 
@@ -475,6 +483,7 @@ def run_both(cfg: Config, log: Log = _quiet,
              progress: Callable[[dict], None] | None = None,
              on_references: Callable[[References], None] | None = None,
              on_identified: Callable[[Config, References, IdentifyResult], None] | None = None,
+             on_frf: Callable[[Config, frf_mod.FrequencyResponse], None] | None = None,
              ) -> BothDomains | IdentifyRun:
     """Both identifications of a PAM config and their cross-errors; the failed IdentifyRun
     when the time-domain identification failed (hooks as in :func:`run_identify`)."""
@@ -487,7 +496,7 @@ def run_both(cfg: Config, log: Log = _quiet,
     if res.status != "ok":
         return IdentifyRun(config=cfg, references=refs, result=res, validation=None)
     run = IdentifyRun(config=cfg, references=refs, result=res,
-                      validation=validate(cfg, refs, res, log))
+                      validation=validate(cfg, refs, res, log, on_frf))
     ff = identify_frequency(cfg, log, pam=refs.pam)
     log("errors of both PRMs in both domains")
     return BothDomains(time=run, frequency=ff,

@@ -87,9 +87,10 @@ class Figures:
             pool, self._pool = self._pool, None
             if stop:
                 # e.g. a bad input found after the worker started: do not wait for its
-                # preload; the folder is not published.
+                # preload; the folder is not published. SIGKILL, not SIGTERM: a worker just
+                # forked still has the command's handler, which would print a traceback.
                 for proc in list(getattr(pool, "_processes", {}).values()):
-                    proc.terminate()
+                    proc.kill()
             pool.shutdown(wait=True, cancel_futures=True)
             self._jobs = []
 
@@ -190,13 +191,13 @@ class _borrowed:
 class EarlyFiles:
     """The hooks of :func:`pipeline.run_identify` that write a time-domain run's files as soon
     as their data exist: the PAM's files (and figures, in the worker) once the references are
-    simulated, waveforms.csv and fit.png once the PRM is identified, while the run goes on
-    (the solve, the intervals and the frequency response). :func:`write_identify` writes the
-    rest and waits for the figures."""
+    simulated, waveforms.csv and fit.png once the PRM is identified, frf.png once its
+    frequency response is compared, while the run goes on (the solve, the intervals).
+    :func:`write_identify` writes the rest and waits for the figures."""
 
     def __init__(self, out: Path, figures: Figures):
         self.out, self.figures = out, figures
-        self.wrote_pam = self.wrote_fit = False
+        self.wrote_pam = self.wrote_fit = self.wrote_frf = False
 
     def references(self, refs: pipeline.References) -> None:
         if refs.pam is not None:
@@ -208,6 +209,10 @@ class EarlyFiles:
         if res.status == "ok":
             write_fit(self.out, cfg, refs, res, self.figures)
             self.wrote_fit = True
+
+    def frf(self, cfg, fr: analysis_frf.FrequencyResponse) -> None:
+        write_frf_figure(self.out, cfg, fr, self.figures)
+        self.wrote_frf = True
 
 
 # --------------------------------------------------------------------------------------------
@@ -238,13 +243,15 @@ def write_identify(out: Path, run, early: EarlyFiles | None = None) -> None:
             refs = run.references
             if refs.pam is not None and not (early and early.wrote_pam):
                 write_pam_files(out, refs.pam, refs.damped_step, refs.undamped_step, figs)
-            write_time_files(out, run, figs, fit=not (early and early.wrote_fit))
+            write_time_files(out, run, figs, fit=not (early and early.wrote_fit),
+                             frf=not (early and early.wrote_frf))
             fileio.write_json(out / "result.json", identify_json(run))
         elif isinstance(run, pipeline.BothDomains):
             refs = run.time.references
             if not (early and early.wrote_pam):
                 write_pam_files(out, refs.pam, refs.damped_step, refs.undamped_step, figs)
-            write_time_files(out, run.time, figs, fit=not (early and early.wrote_fit))
+            write_time_files(out, run.time, figs, fit=not (early and early.wrote_fit),
+                             frf=not (early and early.wrote_frf))
             write_frequency_files(out, run.frequency, both=run)
             fileio.write_json(out / "result.json", both_json(run))
         else:
@@ -267,17 +274,25 @@ def write_fit(out: Path, cfg, refs: pipeline.References, res,
                     f"(nrmse {100 * res.fit['nrmse']:.2f} %)")
 
 
+def write_frf_figure(out: Path, cfg, fr: analysis_frf.FrequencyResponse,
+                     figures: Figures | None = None) -> None:
+    """frf.png: the receptances of the linearized PAM and the PRM."""
+    frf = fr.summary()
+    with _inline() if figures is None else _borrowed(figures) as figs:
+        figs.submit("frf", out / "frf.png", fr.f_hz, fr.pam, fr.prm,
+                    f"{cfg.name}: receptance at the panhead, linearized PAM and PRM "
+                    f"(max error {frf['max_magnitude_error_dB']:.1f} dB)",
+                    frf["pam_resonances_Hz"], frf["prm_resonances_Hz"])
+
+
 def write_time_files(out: Path, run: pipeline.IdentifyRun, figures: Figures | None = None,
-                     fit: bool = True) -> None:
-    """frf.png (PAM references), waveforms.csv and fit.png (``fit``) of a time-domain run."""
+                     fit: bool = True, frf: bool = True) -> None:
+    """frf.png (PAM references; ``frf``), waveforms.csv and fit.png (``fit``) of a time-domain
+    run."""
     cfg, refs, res, val = run.config, run.references, run.result, run.validation
     with _inline() if figures is None else _borrowed(figures) as figs:
-        if val.frf is not None:
-            fr, frf = val.frf, val.frf.summary()
-            figs.submit("frf", out / "frf.png", fr.f_hz, fr.pam, fr.prm,
-                        f"{cfg.name}: receptance at the panhead, linearized PAM and PRM "
-                        f"(max error {frf['max_magnitude_error_dB']:.1f} dB)",
-                        frf["pam_resonances_Hz"], frf["prm_resonances_Hz"])
+        if val.frf is not None and frf:
+            write_frf_figure(out, cfg, val.frf, figs)
         if fit:
             write_fit(out, cfg, refs, res, figs)
 
