@@ -139,7 +139,8 @@ def compare_command(cfg_path: Path, rev: str, runs: int, extra: tuple[str, ...] 
                         r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
                         if p.returncode != 0:
                             raise SystemExit(f"{name} command failed: {p.stderr.strip()}")
-                        prm = json.loads((Path(out) / "o" / "result.json").read_text())["prm"]
+                        rj = json.loads((Path(out) / "o" / "result.json").read_text())
+                        prm = {**rj["prm"], "solver_wall_s": rj["solver"]["wall_s"]}
                     with open("/proc/loadavg") as f:
                         load = f.read().split()[0]
                     rows[name].append((wall, r1.ru_utime - r0.ru_utime + r1.ru_stime
@@ -150,8 +151,10 @@ def compare_command(cfg_path: Path, rev: str, runs: int, extra: tuple[str, ...] 
                       f"{statistics.median(r[0] for r in rr):.3f} s (min "
                       f"{min(r[0] for r in rr):.3f}), CPU median "
                       f"{statistics.median(r[1] for r in rr):.3f} s (min "
-                      f"{min(r[1] for r in rr):.3f}), load {min(r[2] for r in rr):.1f}-"
-                      f"{max(r[2] for r in rr):.1f}; values within {dev:.1e} of before #20")
+                      f"{min(r[1] for r in rr):.3f}), solver.wall_s median "
+                      f"{statistics.median(r[3]['solver_wall_s'] for r in rr):.3f} s, load "
+                      f"{min(r[2] for r in rr):.1f}-{max(r[2] for r in rr):.1f}; values within "
+                      f"{dev:.1e} of before #20")
         finally:
             subprocess.run(["git", "worktree", "remove", "--force", str(old)], cwd=ROOT,
                            capture_output=True)
