@@ -88,9 +88,34 @@ def integer_in(lo: int, hi: int | None = None):
     return check
 
 
-def field(doc: str, check=None, default=dataclasses.MISSING):
-    """A config field: its docstring (meaning and unit) and an optional value check."""
-    return dataclasses.field(default=default, metadata={"doc": doc, "check": check})
+def field(doc: str, check=None, default=dataclasses.MISSING, reporting: bool = False):
+    """A config field: its docstring (meaning and unit) and an optional value check.
+    ``reporting``: the field changes what a run reports, never what it computes (see
+    :func:`computed`)."""
+    return dataclasses.field(default=default, metadata={"doc": doc, "check": check,
+                                                        "reporting": reporting})
+
+
+def computed(cls, data):
+    """The mapping ``data`` of the dataclass ``cls`` without the keys of its reporting-only
+    fields, at any depth: what a run's numbers depend on (a journal's key), so that toggling
+    how a result is reported does not force its recomputation. Keys the schema does not know
+    are kept (they make a different, failing, variant)."""
+    if not (dataclasses.is_dataclass(cls) and isinstance(data, dict)):
+        return data
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    out = {}
+    for key, value in data.items():
+        f = fields.get(key)
+        if f is None:
+            out[key] = value
+        elif not f.metadata.get("reporting"):
+            tp = hints[key]
+            if typing.get_origin(tp) in (typing.Union, types.UnionType):
+                tp = next(a for a in typing.get_args(tp) if a is not type(None))
+            out[key] = computed(tp, value)
+    return out
 
 
 def _type_name(tp) -> str:
@@ -146,9 +171,13 @@ def convert(tp, value, path: str):
     raise TypeError(f"unsupported config type {_type_name(tp)} at {path}")  # programming error
 
 
-def build(cls, data, path: str):
+def build(cls, data, path: str, source=None):
     """An instance of the dataclass ``cls`` from the mapping ``data`` found at key ``path``
-    ("" for the top level); unknown keys and missing required ones are refused."""
+    ("" for the top level); unknown keys and missing required ones are refused.
+
+    ``source``: the file ``data`` was read from. An unknown key at its top level is most often
+    a file of another kind (a catenary case given as a pantograph config), so that error
+    names the file as well as the key, on one line."""
     where = path or "config"
     if not isinstance(data, dict):
         raise InputError(f"{where}: must be a mapping, got {short(data)}")
@@ -160,6 +189,7 @@ def build(cls, data, path: str):
             where = f"{path}.{short(key, 40)}" if path else short(key, 40)
             if isinstance(key, str) and len(key) <= 40:
                 where = f"{path}.{key}" if path else key
+            where = f"{source}: {where}" if source is not None and not path else where
             raise InputError(f"{where}: unknown key (expected one of {options})")
     kwargs = {}
     for f in dataclasses.fields(cls):
