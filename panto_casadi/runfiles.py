@@ -19,10 +19,7 @@ import numpy as np
 
 from . import codegen, fileio, pipeline, plots
 from .analysis import frf as analysis_frf
-from .catenary.assessment import limits
 from .models.steady import PAMSetup
-from .reports import interaction as interaction_report
-from .reports import optimize as optimize_report
 from .results import both_json, frequency_json, identify_json
 from .simulation.pam_step import StepResponse
 
@@ -351,6 +348,10 @@ def export_control(cfg, res, out: Path, log=lambda m: None) -> None:
 def write_optimize(out: Path, res, title: str, name: str, config_path: Path) -> None:
     """optimize.json, history.csv, convergence.png and, with a best design, optimum.yaml and
     contact_force.png of the optimization ``res`` (:class:`~.optimization.OptimizeRun`)."""
+    # Imported here, not with the module: the optimizer's report brings SciPy's optimizers
+    # and the catenary, which the identify command (this module's main user) does not need.
+    from .reports import optimize as optimize_report
+
     fileio.write_json(out / "optimize.json", optimize_report.summary(res))
     fileio.write_rows(out / "history.csv", optimize_report.history_columns(res),
                       optimize_report.history_rows(res))
@@ -370,6 +371,11 @@ def write_interaction(out: Path, run, sweep: bool) -> None:
     """interaction.json and, for a sweep, sweep.csv and sweep.png, else contact_force.csv and
     the contact force, uplift and spectrum figures of the interaction ``run``
     (:class:`~.pipeline_interaction.InteractionRun`)."""
+    # Imported here, not with the module: the catenary and its SciPy (scipy.sparse,
+    # scipy.signal: 0.76 s of imports) would otherwise load with every identify command.
+    from .catenary.assessment import limits
+    from .reports import interaction as interaction_report
+
     fileio.write_json(out / "interaction.json", interaction_report.summary_json(run))
     if sweep:
         rows = interaction_report.sweep_rows(run)
