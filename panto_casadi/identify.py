@@ -7,9 +7,9 @@ With a ``measurement`` section the reference is the measured waveform instead of
 from __future__ import annotations
 
 if __name__ == "__main__":  # python -m: the signal handlers first, then the heavy imports
-    from .launch import launch
+    from .launch import identify
 
-    launch("identify")  # imports this module as panto_casadi.identify, runs it and exits
+    identify()  # imports this module as panto_casadi.identify, runs it and exits
 
 import dataclasses
 import sys
@@ -102,11 +102,11 @@ def main(argv=None) -> int:
         early = runfiles.EarlyFiles(folder.dir, figures)
         result = pipeline.run_identify(cfg, log, progress=_progress_line(log),
                                        on_references=early.references,
-                                       on_identified=early.identified)
+                                       on_identified=early.identified, on_frf=early.frf)
         check_interrupt()
         failed = runfiles.failure(result)
         if failed is not None:
-            figures.close()  # nothing more drawn into a folder that is not published
+            figures.close(stop=True)  # nothing more drawn into a folder that is not published
             folder.fail(failed[0], detail={"result": failed[1]})
             print(f"error: {failed[0]}; recorded in {folder.out}/{outputs.FAILURE}",
                   file=sys.stderr)

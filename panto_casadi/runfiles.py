@@ -19,10 +19,7 @@ import numpy as np
 
 from . import codegen, fileio, pipeline, plots
 from .analysis import frf as analysis_frf
-from .catenary.assessment import limits
 from .models.steady import PAMSetup
-from .reports import interaction as interaction_report
-from .reports import optimize as optimize_report
 from .results import both_json, frequency_json, identify_json
 from .simulation.pam_step import StepResponse
 
@@ -47,10 +44,13 @@ class Figures:
 
     A figure costs 0.1-0.5 s of matplotlib per panel (more on a loaded machine), and the PAM's
     figures do not depend on the identification: submitted when their data exist, they are
-    drawn on the second core during the solve. ``enabled=False`` (``--no-figures``) draws
-    none; ``concurrent=False``, or no fork start method (not Linux), draws each in turn at
-    :meth:`submit`. :meth:`wait` before the run folder is published; use as a context manager
-    so that the worker ends with the run, whatever happens.
+    drawn on the second core during the solve. The worker starts when the context is entered
+    and loads matplotlib and its fonts at once (:func:`plots.preload`, ~0.5 s), beside the
+    PAM's simulation, so that the first figure is drawn as soon as its data exist.
+    ``enabled=False`` (``--no-figures``) draws none; ``concurrent=False``, or no fork start
+    method (not Linux), draws each in turn at :meth:`submit`. :meth:`wait` before the run
+    folder is published; use as a context manager so that the worker ends with the run,
+    whatever happens (on an error it is stopped, not waited for).
     """
 
     def __init__(self, enabled: bool = True, concurrent: bool = True):
@@ -59,6 +59,12 @@ class Figures:
         self._pool: ProcessPoolExecutor | None = None
         self._jobs: list[Future] = []
 
+    def _start(self) -> None:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
+                                             initializer=_worker_init)
+            self._jobs.append(self._pool.submit(plots.preload))
+
     def submit(self, name: str, path: Path, *args) -> None:
         """Draw plots.<name>(*args) into ``path``."""
         if not self.enabled:
@@ -66,9 +72,7 @@ class Figures:
         if not self.concurrent:
             _render(name, path, args)
             return
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"),
-                                             initializer=_worker_init)
+        self._start()
         self._jobs.append(self._pool.submit(_render, name, path, args))
 
     def wait(self) -> None:
@@ -77,16 +81,27 @@ class Figures:
         for job in jobs:
             job.result()
 
-    def close(self) -> None:
+    def close(self, stop: bool = False) -> None:
+        """End the worker: after its figures, or at once with ``stop`` (nothing more is
+        drawn)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+            pool, self._pool = self._pool, None
+            if stop:
+                # e.g. a bad input found after the worker started: do not wait for its
+                # preload; the folder is not published. SIGKILL, not SIGTERM: a worker just
+                # forked still has the command's handler, which would print a traceback.
+                for proc in list(getattr(pool, "_processes", {}).values()):
+                    proc.kill()
+            pool.shutdown(wait=True, cancel_futures=True)
+            self._jobs = []
 
     def __enter__(self) -> Figures:
+        if self.enabled and self.concurrent:
+            self._start()
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(stop=exc_type is not None)
 
 
 def _inline() -> Figures:
@@ -177,13 +192,13 @@ class _borrowed:
 class EarlyFiles:
     """The hooks of :func:`pipeline.run_identify` that write a time-domain run's files as soon
     as their data exist: the PAM's files (and figures, in the worker) once the references are
-    simulated, waveforms.csv and fit.png once the PRM is identified, while the run goes on
-    (the solve, the intervals and the frequency response). :func:`write_identify` writes the
-    rest and waits for the figures."""
+    simulated, waveforms.csv and fit.png once the PRM is identified, frf.png once its
+    frequency response is compared, while the run goes on (the solve, the intervals).
+    :func:`write_identify` writes the rest and waits for the figures."""
 
     def __init__(self, out: Path, figures: Figures):
         self.out, self.figures = out, figures
-        self.wrote_pam = self.wrote_fit = False
+        self.wrote_pam = self.wrote_fit = self.wrote_frf = False
 
     def references(self, refs: pipeline.References) -> None:
         if refs.pam is not None:
@@ -195,6 +210,10 @@ class EarlyFiles:
         if res.status == "ok":
             write_fit(self.out, cfg, refs, res, self.figures)
             self.wrote_fit = True
+
+    def frf(self, cfg, fr: analysis_frf.FrequencyResponse) -> None:
+        write_frf_figure(self.out, cfg, fr, self.figures)
+        self.wrote_frf = True
 
 
 # --------------------------------------------------------------------------------------------
@@ -225,13 +244,15 @@ def write_identify(out: Path, run, early: EarlyFiles | None = None) -> None:
             refs = run.references
             if refs.pam is not None and not (early and early.wrote_pam):
                 write_pam_files(out, refs.pam, refs.damped_step, refs.undamped_step, figs)
-            write_time_files(out, run, figs, fit=not (early and early.wrote_fit))
+            write_time_files(out, run, figs, fit=not (early and early.wrote_fit),
+                             frf=not (early and early.wrote_frf))
             fileio.write_json(out / "result.json", identify_json(run))
         elif isinstance(run, pipeline.BothDomains):
             refs = run.time.references
             if not (early and early.wrote_pam):
                 write_pam_files(out, refs.pam, refs.damped_step, refs.undamped_step, figs)
-            write_time_files(out, run.time, figs, fit=not (early and early.wrote_fit))
+            write_time_files(out, run.time, figs, fit=not (early and early.wrote_fit),
+                             frf=not (early and early.wrote_frf))
             write_frequency_files(out, run.frequency, both=run)
             fileio.write_json(out / "result.json", both_json(run))
         else:
@@ -254,17 +275,25 @@ def write_fit(out: Path, cfg, refs: pipeline.References, res,
                     f"(nrmse {100 * res.fit['nrmse']:.2f} %)")
 
 
+def write_frf_figure(out: Path, cfg, fr: analysis_frf.FrequencyResponse,
+                     figures: Figures | None = None) -> None:
+    """frf.png: the receptances of the linearized PAM and the PRM."""
+    frf = fr.summary()
+    with _inline() if figures is None else _borrowed(figures) as figs:
+        figs.submit("frf", out / "frf.png", fr.f_hz, fr.pam, fr.prm,
+                    f"{cfg.name}: receptance at the panhead, linearized PAM and PRM "
+                    f"(max error {frf['max_magnitude_error_dB']:.1f} dB)",
+                    frf["pam_resonances_Hz"], frf["prm_resonances_Hz"])
+
+
 def write_time_files(out: Path, run: pipeline.IdentifyRun, figures: Figures | None = None,
-                     fit: bool = True) -> None:
-    """frf.png (PAM references), waveforms.csv and fit.png (``fit``) of a time-domain run."""
+                     fit: bool = True, frf: bool = True) -> None:
+    """frf.png (PAM references; ``frf``), waveforms.csv and fit.png (``fit``) of a time-domain
+    run."""
     cfg, refs, res, val = run.config, run.references, run.result, run.validation
     with _inline() if figures is None else _borrowed(figures) as figs:
-        if val.frf is not None:
-            fr, frf = val.frf, val.frf.summary()
-            figs.submit("frf", out / "frf.png", fr.f_hz, fr.pam, fr.prm,
-                        f"{cfg.name}: receptance at the panhead, linearized PAM and PRM "
-                        f"(max error {frf['max_magnitude_error_dB']:.1f} dB)",
-                        frf["pam_resonances_Hz"], frf["prm_resonances_Hz"])
+        if val.frf is not None and frf:
+            write_frf_figure(out, cfg, val.frf, figs)
         if fit:
             write_fit(out, cfg, refs, res, figs)
 
@@ -319,6 +348,10 @@ def export_control(cfg, res, out: Path, log=lambda m: None) -> None:
 def write_optimize(out: Path, res, title: str, name: str, config_path: Path) -> None:
     """optimize.json, history.csv, convergence.png and, with a best design, optimum.yaml and
     contact_force.png of the optimization ``res`` (:class:`~.optimization.OptimizeRun`)."""
+    # Imported here, not with the module: the optimizer's report brings SciPy's optimizers
+    # and the catenary, which the identify command (this module's main user) does not need.
+    from .reports import optimize as optimize_report
+
     fileio.write_json(out / "optimize.json", optimize_report.summary(res))
     fileio.write_rows(out / "history.csv", optimize_report.history_columns(res),
                       optimize_report.history_rows(res))
@@ -338,6 +371,11 @@ def write_interaction(out: Path, run, sweep: bool) -> None:
     """interaction.json and, for a sweep, sweep.csv and sweep.png, else contact_force.csv and
     the contact force, uplift and spectrum figures of the interaction ``run``
     (:class:`~.pipeline_interaction.InteractionRun`)."""
+    # Imported here, not with the module: the catenary and its SciPy (scipy.sparse,
+    # scipy.signal: 0.76 s of imports) would otherwise load with every identify command.
+    from .catenary.assessment import limits
+    from .reports import interaction as interaction_report
+
     fileio.write_json(out / "interaction.json", interaction_report.summary_json(run))
     if sweep:
         rows = interaction_report.sweep_rows(run)
