@@ -81,6 +81,31 @@ def test_lumped_chain_equals_the_python_loop(line):
     assert np.allclose(p_cmp.state, p_ref.state, rtol=1e-9, atol=1e-12)
 
 
+def test_every_build_of_the_kernels_equals_the_python_loop_and_the_others(line, monkeypatch):
+    # the loop's kernels are built per instruction set (AVX-512, AVX2, SSE2 on x86-64 Linux:
+    # 8-, 4- and 2-wide vectors); each one this processor runs is held to the Python loop, and
+    # their runs are the same bit for bit (each lane does the same operations in the same order)
+    case, model = line
+    ref = simulate(case, LumpedChain.from_config(case.pantograph), 300.0, model=model,
+                   compiled=False)
+    runs = []
+    for build in compiled_loop.loop_builds():
+        monkeypatch.setattr(compiled_loop, "_LEVEL", build)
+        cmp = simulate(case, LumpedChain.from_config(case.pantograph), 300.0, model=model,
+                       compiled=True)
+        assert cmp.diagnostics["compiled"]
+        _same(ref, cmp, 1e-6, 1e-10)
+        runs.append(cmp)
+    for cmp in runs[1:]:
+        for k in ("force", "panhead", "wire", "uplift", "slack"):
+            assert np.array_equal(getattr(cmp, k), getattr(runs[0], k)), k
+
+
+def test_the_builds_of_the_kernels_are_the_ones_this_processor_runs():
+    builds = compiled_loop.loop_builds()
+    assert builds == [""] or (builds[-1] == "_v1" and set(builds) <= {"_v4", "_v3", "_v1"})
+
+
 def test_prm_equals_the_python_loop(line):
     case, model = line
     ref, cmp, p_ref, p_cmp = _both(case, model, lambda: PRMPantograph(PRM, 120.0), 300.0,
@@ -182,24 +207,34 @@ def _banded_spd(n, kb, seed):
 
 
 @pytest.mark.parametrize("kb", [1, 3, 5, 8, 11, 20])
-def test_the_blocked_solve_equals_a_direct_solve(kb):
+def test_the_blocked_solve_equals_a_direct_solve(kb, monkeypatch):
     # the C loop's solve by blocks (one vector per block for kb <= 8, several beyond) against
     # scipy's sparse LU, for one right-hand side and for unit vectors with the nonzero range
+    # in every build of the kernels this processor runs, the same bit for bit
     n = 203  # not a multiple of the block size: the padding is exercised
     K = _banded_spd(n, kb, kb)
-    solver = compiled_loop.BlockSolve(BandedCholesky(K))
-    assert solver.bs >= kb and solver.bs % 8 == 0
     b = np.random.default_rng(1).standard_normal(n)
-    ref = spla.spsolve(K.tocsc(), b)
-    assert np.abs(solver.solve(b) - ref).max() <= 1e-13 * np.abs(ref).max()
-    for j in (0, 7, 100, n - 1):
-        col, lo, hi = solver.column(j)
-        e = np.zeros(n)
-        e[j] = 1.0
-        ref = spla.spsolve(K.tocsc(), e)
-        assert np.abs(col - ref).max() <= 1e-13 * np.abs(ref).max()
-        assert 0 <= lo <= j < hi and not col[:lo].any() and not col[hi:].any()
-        assert np.all(np.abs(ref[:lo]) < 1e-290) and np.all(np.abs(ref[hi:]) < 1e-290)
+    results = []
+    for build in compiled_loop.loop_builds():
+        monkeypatch.setattr(compiled_loop, "_LEVEL", build)
+        solver = compiled_loop.BlockSolve(BandedCholesky(K))
+        assert solver.bs >= kb and solver.bs % 8 == 0
+        ref = spla.spsolve(K.tocsc(), b)
+        x = solver.solve(b)
+        assert np.abs(x - ref).max() <= 1e-13 * np.abs(ref).max()
+        out = [x]
+        for j in (0, 7, 100, n - 1):
+            col, lo, hi = solver.column(j)
+            e = np.zeros(n)
+            e[j] = 1.0
+            ref = spla.spsolve(K.tocsc(), e)
+            assert np.abs(col - ref).max() <= 1e-13 * np.abs(ref).max()
+            assert 0 <= lo <= j < hi and not col[:lo].any() and not col[hi:].any()
+            assert np.all(np.abs(ref[:lo]) < 1e-290) and np.all(np.abs(ref[hi:]) < 1e-290)
+            out += [col, np.array([lo, hi])]
+        results.append(out)
+    for out in results[1:]:
+        assert all(np.array_equal(a, b) for a, b in zip(out, results[0]))
 
 
 def test_a_band_wider_than_the_blocks_is_refused():

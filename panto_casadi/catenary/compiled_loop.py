@@ -74,16 +74,34 @@ def available() -> bool:
     return compiler() is not None
 
 
+_LEVEL = ""  # "": the build for this processor; "_v4", "_v3", "_v1" one of them (tests)
+
+
 @lru_cache(maxsize=1)
 def _loop_library():
     lib = ctypes.CDLL(str(cached_library(_SOURCE.read_text(), "interaction_loop", _LOOP_FLAGS)))
-    lib.cat_run.argtypes = [ctypes.POINTER(_Loop), _c, _c]
-    lib.cat_run.restype = ctypes.c_int
-    lib.cat_solve.argtypes = [ctypes.POINTER(_Loop), _pd]
-    lib.cat_solve.restype = ctypes.c_int
-    lib.cat_column.argtypes = [ctypes.POINTER(_Loop), _pd, _c, _pi, _pi]
-    lib.cat_column.restype = ctypes.c_int
+    lib.cat_levels.argtypes = []
+    lib.cat_levels.restype = ctypes.c_int
+    builds = [""] + [f"_v{v}" for v in (4, 3, 1) if lib.cat_levels() & (1 << v)]
+    for b in builds:
+        for name, args in (("cat_run", [ctypes.POINTER(_Loop), _c, _c]),
+                           ("cat_solve", [ctypes.POINTER(_Loop), _pd]),
+                           ("cat_column", [ctypes.POINTER(_Loop), _pd, _c, _pi, _pi])):
+            fn = getattr(lib, name + b)
+            fn.argtypes, fn.restype = args, ctypes.c_int
     return lib
+
+
+def loop_builds() -> list[str]:
+    """The builds of the C loop's kernels this processor runs, widest vectors first: "_v4"
+    (AVX-512), "_v3" (AVX2), "_v1" (SSE2) on x86-64 Linux with GCC, else [""] (one build)."""
+    levels = _loop_library().cat_levels()
+    return [f"_v{v}" for v in (4, 3, 1) if levels & (1 << v)] or [""]
+
+
+def _entry(name: str):
+    """The loop library's ``name`` in the build ``_LEVEL`` selects."""
+    return getattr(_loop_library(), name + _LEVEL)
 
 
 @lru_cache(maxsize=32)
@@ -219,18 +237,18 @@ class BlockSolve:
         self._L = _Loop()
         self.nb, self.bs, _ = _solve_fields(self._L, factor, arr)
         self.n = factor.n
-        self._lib = _loop_library()
+        self._solve, self._column = _entry("cat_solve"), _entry("cat_column")
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         x = np.zeros(self.nb * self.bs)
         x[: self.n] = b
-        assert self._lib.cat_solve(ctypes.byref(self._L), _ptr(x, _pd)) == 0
+        assert self._solve(ctypes.byref(self._L), _ptr(x, _pd)) == 0
         return x[: self.n]
 
     def column(self, j: int) -> tuple[np.ndarray, int, int]:
         x = np.zeros(self.nb * self.bs)
         lo, hi = _c(), _c()
-        assert self._lib.cat_column(ctypes.byref(self._L), _ptr(x, _pd), j, ctypes.byref(lo),
+        assert self._column(ctypes.byref(self._L), _ptr(x, _pd), j, ctypes.byref(lo),
                                     ctypes.byref(hi)) == 0
         assert not x[self.n:].any()  # the padding stays zero
         return x[: self.n], lo.value, hi.value
@@ -325,7 +343,7 @@ class CompiledLoop:
         L.n_slack = _ptr(self.n_slack, _pi)
         L.err_step = -1
         self._L = L
-        self._run = _loop_library().cat_run
+        self._run = _entry("cat_run")
 
     def run(self, k_begin: int, k_end: int) -> None:
         """Steps k_begin .. k_end - 1 (row k of the records is the end of step k)."""

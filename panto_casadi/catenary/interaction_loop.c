@@ -35,13 +35,17 @@
  * multiply-adds of 8-wide vectors (the latency of a few operations per bs DOFs, where a
  * scalar sweep chains two per DOF), and everything else in a block (its share of the product
  * b, A_I b_I) does not wait for the previous block, so the processor overlaps it with the
- * recursion. Blocks are 8-wide vectors of GCC's vector extension; on x86-64 Linux the loop is
- * built three times (x86-64-v4: AVX-512, v3: AVX2 and FMA, baseline SSE2) and the loader picks
- * the one this processor runs (target_clones), so the cached library moves between machines.
- * It is compiled with -ffp-contract=off: no a*b+c becomes a fused multiply-add, so the three
- * round alike (the vector operations are lane by lane, the sums in the order written), and a
- * result does not depend on how a loop was split between vector and scalar code (the
- * alignment of the arrays it got).
+ * recursion. A block is held in the processor's own vectors (GCC's vector extension), VW
+ * doubles each: on x86-64 Linux the kernels (everything below that touches a vector) are built
+ * three times from this one file, which includes itself once per instruction set: x86-64-v4
+ * (AVX-512, VW = 8), v3 (AVX2 and FMA, VW = 4) and the SSE2 baseline (VW = 2), and cat_run
+ * picks the one this processor runs on its first call, so the cached library moves between
+ * machines (cat_run_v4 / _v3 / _v1 are each one, for tests; cat_levels says which run here).
+ * Elsewhere (another processor or compiler, or -DCAT_ONE_BUILD) it is built once, VW from the
+ * compiler's target. Each lane sees the same operations in the same order whatever VW is, and
+ * it is compiled with -ffp-contract=off: no a*b+c becomes a fused multiply-add, so the builds
+ * round alike (bit-identical results), and a result does not depend on how a loop was split
+ * between vector and scalar code (the alignment of the arrays it got).
  *
  * A pantograph is a CasADi-generated function (x, F, p) -> (x_next, z, res) called through its
  * pointer: x its state at the start of the step, F the contact force at the end of the step
@@ -55,9 +59,10 @@
  * column's nonzero range only (exactly the same sums then).
  *
  * Return value of cat_run: 0 done, 1 a pantograph's step failed (err_* fields say where),
- * 2 out of memory, 3 a band wider than the blocks hold (kb > bs or bs > 8 NVMAX).
+ * 2 out of memory, 3 a band wider than the blocks hold (kb > bs or bs > BMAX).
  */
 
+#ifndef CAT_PASS /* ---- the part built once ---- */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -65,20 +70,24 @@
 #include <xmmintrin.h>
 #define HAVE_MXCSR 1
 #endif
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-#define CLONES __attribute__((target_clones("arch=x86-64-v4", "arch=x86-64-v3", "default")))
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(CAT_ONE_BUILD)
+#define CLONES 1                  /* the kernels per instruction set, chosen at run time */
 #else
-#define CLONES
+#define CLONES 0
 #endif
 #pragma GCC diagnostic ignored "-Wpsabi"
 
 #define AI static inline __attribute__((always_inline))
-#define VL 8                      /* doubles per vector */
-#define NVMAX 4                   /* vectors per block: bs <= 32 */
-typedef double v8 __attribute__((vector_size(VL * sizeof(double))));
-
-AI v8 ld(const double *p) { v8 v; memcpy(&v, p, sizeof v); return v; }
-#define st(p, v) do { v8 st_ = (v); memcpy((p), &st_, sizeof st_); } while (0)
+#define BU 8                      /* the block size is a multiple of BU doubles ... */
+#define BMAX 32                   /* ... and at most BMAX */
+#ifdef __FILE_NAME__              /* this file, for its kernels' passes */
+#define CAT_SELF __FILE_NAME__
+#else
+#define CAT_SELF __FILE__
+#endif
+#define CAT_CAT_(a, b) a##b
+#define CAT_CAT(a, b) CAT_CAT_(a, b)
 
 typedef long long cint; /* casadi_int of CasADi's generated code */
 typedef int (*casadi_fn)(const double **arg, double **res, cint *iw, double *w, int mem);
@@ -146,187 +155,10 @@ typedef struct {
     double err_res, err_F;
 } Loop;
 
-/* The sweeps take NV, the vectors per block, as a constant 1 (the blocks of a catenary's
- * band, kb <= 8: everything unrolls and the recursion stays in registers) or 0 (read from
- * L->bs at run time, any bs <= 8 NVMAX). */
-#define NVS(NV) ((NV) ? (NV) : (int)(L->bs / VL))
-
-/* The recursion's kb multiply-adds, t - sum_j C_j prev_j, C_j the columns (bs each) at C:
- * in two interleaved sums (even and odd j), which halves the chain of dependent operations. */
-AI void recur(v8 *t, const double *C, const double *prev, cint kb, int nv)
-{
-    v8 o[NVMAX];
-    for (int s = 0; s < nv; ++s) o[s] = (v8){0};
-    for (cint j = 0; j + 1 < kb; j += 2)
-        for (int s = 0; s < nv; ++s) {
-            t[s] -= ld(C + j * VL * nv + s * VL) * prev[j];
-            o[s] += ld(C + (j + 1) * VL * nv + s * VL) * prev[j + 1];
-        }
-    if (kb & 1)
-        for (int s = 0; s < nv; ++s) t[s] -= ld(C + (kb - 1) * VL * nv + s * VL) * prev[kb - 1];
-    for (int s = 0; s < nv; ++s) t[s] -= o[s];
-}
-
-typedef long long v8i __attribute__((vector_size(VL * sizeof(long long))));
-/* The same for one vector per block with the previous block in a register: prev_j is its
- * lane first + j, broadcast by a permutation (a store and reloads would wait for the store).
- * The loop runs over the 8 lanes, so that every permutation is a constant one (which each
- * instruction set has an instruction for); the two sums split by the lane's parity. */
-AI v8 recur1(v8 t, const double *C, v8 pv, cint first, cint kb)
-{
-    v8 o = (v8){0};
-    for (int l = 0; l < VL; ++l) {
-        const cint j = l - first;
-        if (j < 0 || j >= kb) continue;
-        const v8i il = {l, l, l, l, l, l, l, l};
-        const v8 c = ld(C + j * VL) * __builtin_shuffle(pv, il);
-        if (l & 1) o += c; else t -= c;
-    }
-    return t - o;
-}
-
-/* t = sum_c Ab_c x[c], c < m (Ab the columns, bs each), in four interleaved sums */
-AI void block_mv(v8 *t, const double *Ab, const double *x, cint m, int nv)
-{
-    const int bs = VL * nv;
-    v8 acc[4][NVMAX];
-    for (int q = 0; q < 4; ++q) for (int s = 0; s < nv; ++s) acc[q][s] = (v8){0};
-    for (cint c = 0; c < m; ++c)
-        for (int s = 0; s < nv; ++s) acc[c & 3][s] += ld(Ab + c * bs + s * VL) * x[c];
-    for (int s = 0; s < nv; ++s) t[s] = (acc[0][s] + acc[1][s]) + (acc[2][s] + acc[3][s]);
-}
-
-/* One block of a sweep: t - C prev, stored to x and kept as the next block's prev. */
-AI void advance(v8 *t, const double *C, double *prev, v8 *pv, cint first, cint kb, double *x,
-                int nv, const int NV)
-{
-    if (NV == 1) {
-        t[0] = recur1(t[0], C, *pv, first, kb);
-        *pv = t[0];
-    } else {
-        recur(t, C, prev + first, kb, nv);
-        for (int s = 0; s < nv; ++s) st(prev + s * VL, t[s]);
-    }
-    for (int s = 0; s < nv; ++s) st(x + s * VL, t[s]);
-}
-
-/* Forward sweep y = U^-T b in place of x. fused: A_I b_I is the history product's, by the
- * columns of FB on the padded vectors src0 (p, or p + c1 q) and src1 (q) (read only: no
- * store waits to be read back); else b is x on entry. */
-AI void fwd(const Loop *L, double *x, const double *src0, const double *src1, const int NV,
-            const int fused)
-{
-    const cint nb = L->nb, kb = L->kb, ns = L->n_src;
-    const int nv = NVS(NV), bs = VL * nv;
-    const cint wd = bs + 2 * kb;               /* the window of columns of a block row */
-    double prev[VL * NVMAX] = {0};
-    v8 pv = (v8){0};
-    for (cint I = 0; I < nb; ++I) {
-        v8 t[NVMAX];
-        if (fused) {
-            v8 u[NVMAX];
-            const double *Fb = L->FB + I * ns * wd * bs;
-            block_mv(t, Fb, src0 + I * bs - kb, wd, nv);
-            if (ns > 1) {
-                block_mv(u, Fb + wd * bs, src1 + I * bs - kb, wd, nv);
-                for (int s = 0; s < nv; ++s) t[s] += u[s];
-            }
-        } else {
-            block_mv(t, L->BA + I * bs * bs, x + I * bs, bs, nv);
-        }
-        advance(t, L->BW + I * kb * bs, prev, &pv, bs - kb, kb, x + I * bs, nv, NV);
-    }
-}
-
-/* Back sweep x = U^-1 y in place; with g, x + gamma g is stored (the recursion carries x). */
-AI void bwd(const Loop *L, double *x, const double *g, double gamma, const int NV)
-{
-    const cint nb = L->nb, kb = L->kb;
-    const int nv = NVS(NV), bs = VL * nv;
-    double prev[VL * NVMAX] = {0}, xg[VL * NVMAX];
-    v8 pv = (v8){0};
-    for (cint I = nb - 1; I >= 0; --I) {
-        v8 t[NVMAX];
-        block_mv(t, L->BAT + I * bs * bs, x + I * bs, bs, nv);
-        advance(t, L->BZ + I * kb * bs, prev, &pv, 0, kb, g ? xg : x + I * bs, nv, NV);
-        if (g)
-            for (int s = 0; s < nv; ++s)
-                st(x + I * bs + s * VL, t[s] + gamma * ld(g + I * bs + s * VL));
-    }
-}
-
 static int all_zero(const double *v, cint m)
 {
     for (cint j = 0; j < m; ++j) if (v[j] != 0.0) return 0;
     return 1;
-}
-
-/* e_first <- K_eff^-1 e_first for the unit vector e_first (x zero on entry but x[first] = 1),
- * visiting only the blocks where the result is nonzero: the forward sweep stops at the first
- * block after first's whose last kb entries (all the next block reads) are exact zeros (all
- * later blocks are then zero), the back sweep at the first block before first's whose first
- * kb entries are zeros (all earlier ones are then zero: subnormals are flushed). The nonzero
- * range is [*lo, *hi). The same numbers as the full sweeps (fwd unfused, then bwd). */
-AI void unit_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi, const int NV)
-{
-    const cint nb = L->nb, kb = L->kb;
-    const int nv = NVS(NV), bs = VL * nv;
-    const cint I0 = first / bs;
-    double prev[VL * NVMAX] = {0};
-    v8 pv = (v8){0};
-    cint I, top = nb - 1;
-    for (I = I0; I < nb; ++I) {
-        v8 t[NVMAX];
-        if (I == I0) block_mv(t, L->BA + I * bs * bs, x + I * bs, bs, nv);
-        else for (int s = 0; s < nv; ++s) t[s] = (v8){0};
-        advance(t, L->BW + I * kb * bs, prev, &pv, bs - kb, kb, x + I * bs, nv, NV);
-        if (I > I0 && all_zero(x + I * bs + bs - kb, kb)) { top = I; break; }
-    }
-    *hi = (top + 1) * bs;
-    memset(prev, 0, sizeof prev);
-    pv = (v8){0};
-    for (I = top; I >= 0; --I) {
-        v8 t[NVMAX];
-        if (I >= I0) block_mv(t, L->BAT + I * bs * bs, x + I * bs, bs, nv);
-        else for (int s = 0; s < nv; ++s) t[s] = (v8){0};
-        advance(t, L->BZ + I * kb * bs, prev, &pv, 0, kb, x + I * bs, nv, NV);
-        if (I < I0 && all_zero(x + I * bs, kb)) break;
-    }
-    *lo = (I < 0 ? 0 : I) * bs;
-}
-
-/* The sweeps for blocks of more than one vector (bands wider than 8), compiled once for the
- * baseline processor (only the one-vector blocks of the catenaries' bands are built per
- * processor: this keeps the library's compile time down). */
-static __attribute__((noinline)) void solve_any(const Loop *L, double *x, const double *src0,
-                                                const double *src1, const double *g,
-                                                double gamma, int fused)
-{
-    if (fused) fwd(L, x, src0, src1, 0, 1); else fwd(L, x, 0, 0, 0, 0);
-    bwd(L, x, g, gamma, 0);
-}
-
-static __attribute__((noinline)) void unit_any(const Loop *L, double *x, cint first, cint *lo,
-                                               cint *hi)
-{
-    unit_solve(L, x, first, lo, hi, 0);
-}
-
-AI void base_solve(const Loop *L, double *x, const double *src0, const double *src1,
-                   const double *g, double gamma, int fused)
-{
-    if (L->bs == VL) {
-        if (fused) fwd(L, x, src0, src1, 1, 1); else fwd(L, x, 0, 0, 1, 0);
-        bwd(L, x, g, gamma, 1);
-    } else {
-        solve_any(L, x, src0, src1, g, gamma, fused);
-    }
-}
-
-AI void column_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi)
-{
-    if (L->bs == VL) unit_solve(L, x, first, lo, hi, 1);
-    else unit_any(L, x, first, lo, hi);
 }
 
 /* Solve the m x m system Mx X = R for nr right-hand sides (columns of R, leading dim m),
@@ -362,31 +194,7 @@ static void dense_solve(double *Mx, double *R, cint m, cint nr)
 
 static int bad_blocks(const Loop *L)
 {
-    return L->bs % VL || L->bs < VL || L->bs > VL * NVMAX || L->kb > L->bs;
-}
-
-/* x <- K_eff^-1 x (x of length nb bs, zero beyond n): the loop's solve alone, for tests. */
-CLONES int cat_solve(const Loop *L, double *x)
-{
-    if (bad_blocks(L)) return 3;
-    base_solve(L, x, 0, 0, 0, 0.0, 0);
-    return 0;
-}
-
-/* x <- K_eff^-1 e_first (x zero on entry) and its nonzero range: the loop's column solve. */
-CLONES int cat_column(const Loop *L, double *x, cint first, cint *lo, cint *hi)
-{
-    if (bad_blocks(L)) return 3;
-#ifdef HAVE_MXCSR
-    unsigned int csr = _mm_getcsr();
-    _mm_setcsr(csr | 0x8040);
-#endif
-    x[first] = 1.0;
-    column_solve(L, x, first, lo, hi);
-#ifdef HAVE_MXCSR
-    _mm_setcsr(csr);
-#endif
-    return 0;
+    return L->bs % BU || L->bs < BU || L->bs > BMAX || L->kb > L->bs;
 }
 
 typedef struct {                /* one pantograph's call buffers */
@@ -444,7 +252,322 @@ static int contact(Loop *L, cint i, Call *cl, double gap0, double w0, double w1,
 #undef PSI
 }
 
-CLONES int cat_run(Loop *L, cint k_begin, cint k_end)
+/* The kernels: VW the doubles per vector, CAT_SUF the suffix of their names, CAT_BASE the pass
+ * that also builds the sweeps for blocks wider than BU (for the baseline processor only). */
+#define CAT_PASS 1
+#if CLONES
+#define VW 8
+#define CAT_SUF _v4
+#pragma GCC push_options
+#pragma GCC target("arch=x86-64-v4")
+#include CAT_SELF
+#pragma GCC pop_options
+#undef VW
+#undef CAT_SUF
+#define VW 4
+#define CAT_SUF _v3
+#pragma GCC push_options
+#pragma GCC target("arch=x86-64-v3")
+#include CAT_SELF
+#pragma GCC pop_options
+#undef VW
+#undef CAT_SUF
+#define VW 2
+#define CAT_SUF _v1
+#define CAT_BASE 1
+#include CAT_SELF
+
+/* The level of this processor: 4 (x86-64-v4), 3 (v3) or 1 (the baseline). */
+static int level(void)
+{
+    static int lv = 0;
+    if (!lv) {
+        __builtin_cpu_init();
+#if __GNUC__ >= 12
+        const int v4 = __builtin_cpu_supports("x86-64-v4"), v3 = __builtin_cpu_supports("x86-64-v3");
+#else
+        const int v3 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")
+                       && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2");
+        const int v4 = v3 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl")
+                       && __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq")
+                       && __builtin_cpu_supports("avx512cd");
+#endif
+        lv = v4 ? 4 : v3 ? 3 : 1;
+    }
+    return lv;
+}
+
+/* Bit l set: cat_run_vl runs on this processor (bit 0: a single build, no such entries). */
+int cat_levels(void)
+{
+    const int lv = level();
+    return 2 | (lv >= 3 ? 8 : 0) | (lv >= 4 ? 16 : 0);
+}
+
+#define CAT_PICK(f, args) \
+    switch (level()) { case 4: return f##_v4 args; case 3: return f##_v3 args; \
+                       default: return f##_v1 args; }
+int cat_run(Loop *L, cint k_begin, cint k_end) { CAT_PICK(cat_run, (L, k_begin, k_end)) }
+int cat_solve(const Loop *L, double *x) { CAT_PICK(cat_solve, (L, x)) }
+int cat_column(const Loop *L, double *x, cint first, cint *lo, cint *hi)
+{
+    CAT_PICK(cat_column, (L, x, first, lo, hi))
+}
+#else
+#if defined(__AVX512F__)
+#define VW 8
+#elif defined(__AVX__)
+#define VW 4
+#else
+#define VW 2
+#endif
+#define CAT_SUF
+#define CAT_BASE 1
+#include CAT_SELF
+int cat_levels(void) { return 1; }
+#endif
+
+#else /* ---- CAT_PASS: the kernels, once per instruction set ---- */
+
+/* Every name defined here carries the pass's suffix (fwd is fwd_v4 in the AVX-512 pass...). */
+#define recur CAT_CAT(recur, CAT_SUF)
+#define recur1 CAT_CAT(recur1, CAT_SUF)
+#define block_mv CAT_CAT(block_mv, CAT_SUF)
+#define advance CAT_CAT(advance, CAT_SUF)
+#define fwd CAT_CAT(fwd, CAT_SUF)
+#define bwd CAT_CAT(bwd, CAT_SUF)
+#define unit_solve CAT_CAT(unit_solve, CAT_SUF)
+#define base_solve CAT_CAT(base_solve, CAT_SUF)
+#define column_solve CAT_CAT(column_solve, CAT_SUF)
+#define cat_run CAT_CAT(cat_run, CAT_SUF)
+#define cat_solve CAT_CAT(cat_solve, CAT_SUF)
+#define cat_column CAT_CAT(cat_column, CAT_SUF)
+#define vd CAT_CAT(vd, CAT_SUF)
+#define vi CAT_CAT(vi, CAT_SUF)
+#define ld CAT_CAT(ld, CAT_SUF)
+
+#define NS (BU / VW)                 /* vectors per BU doubles */
+#define NVMAX (BMAX / VW)            /* vectors per block at most */
+typedef double vd __attribute__((vector_size(VW * sizeof(double))));
+typedef long long vi __attribute__((vector_size(VW * sizeof(long long))));
+
+AI vd ld(const double *p) { vd v; memcpy(&v, p, sizeof v); return v; }
+#undef st
+#define st(p, v) do { vd st_ = (v); memcpy((p), &st_, sizeof st_); } while (0)
+
+/* The sweeps take NV as a constant 1 (blocks of BU = 8 DOFs, the blocks of a catenary's band,
+ * kb <= 8: everything unrolls and the recursion stays in registers) or 0 (the block size read
+ * from L->bs at run time, any bs <= BMAX); nv the vectors per block. */
+#define NVS(NV) ((NV) ? NS : (int)(L->bs / VW))
+
+/* The recursion's kb multiply-adds, t - sum_j C_j prev_j, C_j the columns (bs each) at C:
+ * in two interleaved sums (even and odd j), which halves the chain of dependent operations. */
+AI void recur(vd *t, const double *C, const double *prev, cint kb, int nv)
+{
+    const int bs = VW * nv;
+    vd o[NVMAX];
+    for (int s = 0; s < nv; ++s) o[s] = (vd){0};
+    for (cint j = 0; j + 1 < kb; j += 2)
+        for (int s = 0; s < nv; ++s) {
+            t[s] -= ld(C + j * bs + s * VW) * prev[j];
+            o[s] += ld(C + (j + 1) * bs + s * VW) * prev[j + 1];
+        }
+    if (kb & 1)
+        for (int s = 0; s < nv; ++s) t[s] -= ld(C + (kb - 1) * bs + s * VW) * prev[kb - 1];
+    for (int s = 0; s < nv; ++s) t[s] -= o[s];
+}
+
+/* The same for a block of BU DOFs with the previous block in registers (pv, NS vectors):
+ * prev_j is its lane first + j, broadcast by a permutation (a store and reloads would wait
+ * for the store). The loop runs over the BU lanes, so that every permutation is a constant
+ * one (which each instruction set has an instruction for); the two sums split by the lane's
+ * parity, as in recur. */
+AI void recur1(vd *t, const double *C, const vd *pv, cint first, cint kb)
+{
+    vd o[NS];
+    for (int s = 0; s < NS; ++s) o[s] = (vd){0};
+    for (int l = 0; l < BU; ++l) {
+        const cint j = l - first;
+        if (j < 0 || j >= kb) continue;
+        const vi il = (vi){0} + (l % VW);
+        const vd b = __builtin_shuffle(pv[l / VW], il);
+        for (int s = 0; s < NS; ++s) {
+            const vd c = ld(C + j * BU + s * VW) * b;
+            if (l & 1) o[s] += c; else t[s] -= c;
+        }
+    }
+    for (int s = 0; s < NS; ++s) t[s] -= o[s];
+}
+
+/* t = sum_c Ab_c x[c], c < m (Ab the columns, bs each), in four interleaved sums */
+AI void block_mv(vd *t, const double *Ab, const double *x, cint m, int nv)
+{
+    const int bs = VW * nv;
+    vd acc[4][NVMAX];
+    for (int q = 0; q < 4; ++q) for (int s = 0; s < nv; ++s) acc[q][s] = (vd){0};
+    for (cint c = 0; c < m; ++c)
+        for (int s = 0; s < nv; ++s) acc[c & 3][s] += ld(Ab + c * bs + s * VW) * x[c];
+    for (int s = 0; s < nv; ++s) t[s] = (acc[0][s] + acc[1][s]) + (acc[2][s] + acc[3][s]);
+}
+
+/* One block of a sweep: t - C prev, stored to x and kept as the next block's prev. */
+AI void advance(vd *t, const double *C, double *prev, vd *pv, cint first, cint kb, double *x,
+                int nv, const int NV)
+{
+    if (NV == 1) {
+        recur1(t, C, pv, first, kb);
+        for (int s = 0; s < NS; ++s) pv[s] = t[s];
+    } else {
+        recur(t, C, prev + first, kb, nv);
+        for (int s = 0; s < nv; ++s) st(prev + s * VW, t[s]);
+    }
+    for (int s = 0; s < nv; ++s) st(x + s * VW, t[s]);
+}
+
+/* Forward sweep y = U^-T b in place of x. fused: A_I b_I is the history product's, by the
+ * columns of FB on the padded vectors src0 (p, or p + c1 q) and src1 (q) (read only: no
+ * store waits to be read back); else b is x on entry. */
+AI void fwd(const Loop *L, double *x, const double *src0, const double *src1, const int NV,
+            const int fused)
+{
+    const cint nb = L->nb, kb = L->kb, ns = L->n_src;
+    const int nv = NVS(NV), bs = VW * nv;
+    const cint wd = bs + 2 * kb;               /* the window of columns of a block row */
+    double prev[BMAX] = {0};
+    vd pv[NS] = {0};
+    for (cint I = 0; I < nb; ++I) {
+        vd t[NVMAX];
+        if (fused) {
+            vd u[NVMAX];
+            const double *Fb = L->FB + I * ns * wd * bs;
+            block_mv(t, Fb, src0 + I * bs - kb, wd, nv);
+            if (ns > 1) {
+                block_mv(u, Fb + wd * bs, src1 + I * bs - kb, wd, nv);
+                for (int s = 0; s < nv; ++s) t[s] += u[s];
+            }
+        } else {
+            block_mv(t, L->BA + I * bs * bs, x + I * bs, bs, nv);
+        }
+        advance(t, L->BW + I * kb * bs, prev, pv, bs - kb, kb, x + I * bs, nv, NV);
+    }
+}
+
+/* Back sweep x = U^-1 y in place; with g, x + gamma g is stored (the recursion carries x). */
+AI void bwd(const Loop *L, double *x, const double *g, double gamma, const int NV)
+{
+    const cint nb = L->nb, kb = L->kb;
+    const int nv = NVS(NV), bs = VW * nv;
+    double prev[BMAX] = {0}, xg[BMAX];
+    vd pv[NS] = {0};
+    for (cint I = nb - 1; I >= 0; --I) {
+        vd t[NVMAX];
+        block_mv(t, L->BAT + I * bs * bs, x + I * bs, bs, nv);
+        advance(t, L->BZ + I * kb * bs, prev, pv, 0, kb, g ? xg : x + I * bs, nv, NV);
+        if (g)
+            for (int s = 0; s < nv; ++s)
+                st(x + I * bs + s * VW, t[s] + gamma * ld(g + I * bs + s * VW));
+    }
+}
+
+/* e_first <- K_eff^-1 e_first for the unit vector e_first (x zero on entry but x[first] = 1),
+ * visiting only the blocks where the result is nonzero: the forward sweep stops at the first
+ * block after first's whose last kb entries (all the next block reads) are exact zeros (all
+ * later blocks are then zero), the back sweep at the first block before first's whose first
+ * kb entries are zeros (all earlier ones are then zero: subnormals are flushed). The nonzero
+ * range is [*lo, *hi). The same numbers as the full sweeps (fwd unfused, then bwd). */
+AI void unit_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi, const int NV)
+{
+    const cint nb = L->nb, kb = L->kb;
+    const int nv = NVS(NV), bs = VW * nv;
+    const cint I0 = first / bs;
+    double prev[BMAX] = {0};
+    vd pv[NS] = {0};
+    cint I, top = nb - 1;
+    for (I = I0; I < nb; ++I) {
+        vd t[NVMAX];
+        if (I == I0) block_mv(t, L->BA + I * bs * bs, x + I * bs, bs, nv);
+        else for (int s = 0; s < nv; ++s) t[s] = (vd){0};
+        advance(t, L->BW + I * kb * bs, prev, pv, bs - kb, kb, x + I * bs, nv, NV);
+        if (I > I0 && all_zero(x + I * bs + bs - kb, kb)) { top = I; break; }
+    }
+    *hi = (top + 1) * bs;
+    memset(prev, 0, sizeof prev);
+    for (int s = 0; s < NS; ++s) pv[s] = (vd){0};
+    for (I = top; I >= 0; --I) {
+        vd t[NVMAX];
+        if (I >= I0) block_mv(t, L->BAT + I * bs * bs, x + I * bs, bs, nv);
+        else for (int s = 0; s < nv; ++s) t[s] = (vd){0};
+        advance(t, L->BZ + I * kb * bs, prev, pv, 0, kb, x + I * bs, nv, NV);
+        if (I < I0 && all_zero(x + I * bs, kb)) break;
+    }
+    *lo = (I < 0 ? 0 : I) * bs;
+}
+
+#ifdef CAT_BASE
+/* The sweeps for blocks wider than BU (bands wider than 8), built in the baseline pass alone
+ * and called from every pass (only the blocks of the catenaries' bands are built per
+ * processor: this keeps the library's compile time down). */
+static __attribute__((noinline)) void solve_any(const Loop *L, double *x, const double *src0,
+                                                const double *src1, const double *g,
+                                                double gamma, int fused)
+{
+    if (fused) fwd(L, x, src0, src1, 0, 1); else fwd(L, x, 0, 0, 0, 0);
+    bwd(L, x, g, gamma, 0);
+}
+
+static __attribute__((noinline)) void unit_any(const Loop *L, double *x, cint first, cint *lo,
+                                               cint *hi)
+{
+    unit_solve(L, x, first, lo, hi, 0);
+}
+#else
+static void solve_any(const Loop *L, double *x, const double *src0, const double *src1,
+                      const double *g, double gamma, int fused);
+static void unit_any(const Loop *L, double *x, cint first, cint *lo, cint *hi);
+#endif
+
+AI void base_solve(const Loop *L, double *x, const double *src0, const double *src1,
+                   const double *g, double gamma, int fused)
+{
+    if (L->bs == BU) {
+        if (fused) fwd(L, x, src0, src1, 1, 1); else fwd(L, x, 0, 0, 1, 0);
+        bwd(L, x, g, gamma, 1);
+    } else {
+        solve_any(L, x, src0, src1, g, gamma, fused);
+    }
+}
+
+AI void column_solve(const Loop *L, double *x, cint first, cint *lo, cint *hi)
+{
+    if (L->bs == BU) unit_solve(L, x, first, lo, hi, 1);
+    else unit_any(L, x, first, lo, hi);
+}
+
+/* x <- K_eff^-1 x (x of length nb bs, zero beyond n): the loop's solve alone, for tests. */
+int cat_solve(const Loop *L, double *x)
+{
+    if (bad_blocks(L)) return 3;
+    base_solve(L, x, 0, 0, 0, 0.0, 0);
+    return 0;
+}
+
+/* x <- K_eff^-1 e_first (x zero on entry) and its nonzero range: the loop's column solve. */
+int cat_column(const Loop *L, double *x, cint first, cint *lo, cint *hi)
+{
+    if (bad_blocks(L)) return 3;
+#ifdef HAVE_MXCSR
+    unsigned int csr = _mm_getcsr();
+    _mm_setcsr(csr | 0x8040);
+#endif
+    x[first] = 1.0;
+    column_solve(L, x, first, lo, hi);
+#ifdef HAVE_MXCSR
+    _mm_setcsr(csr);
+#endif
+    return 0;
+}
+
+int cat_run(Loop *L, cint k_begin, cint k_end)
 {
     const cint n = L->n, nd = L->nd, P = L->P, bs = L->bs, NP = L->nb * L->bs;
     if (bad_blocks(L)) return 3;
@@ -679,3 +802,25 @@ done:
 #endif
     return status;
 }
+
+
+#undef recur
+#undef recur1
+#undef block_mv
+#undef advance
+#undef fwd
+#undef bwd
+#undef unit_solve
+#undef base_solve
+#undef column_solve
+#undef cat_run
+#undef cat_solve
+#undef cat_column
+#undef vd
+#undef vi
+#undef ld
+#undef NS
+#undef NVMAX
+#undef NVS
+#undef CAT_BASE
+#endif /* CAT_PASS */
