@@ -389,8 +389,11 @@ AI void recur1(vd *t, const double *C, const vd *pv, cint first, cint kb)
     for (int l = 0; l < BU; ++l) {
         const cint j = l - first;
         if (j < 0 || j >= kb) continue;
-        const vi il = (vi){0} + (l % VW);
-        const vd b = __builtin_shuffle(pv[l / VW], il);
+#ifdef __clang__                          /* no __builtin_shuffle: the lane, splat */
+        const vd b = (vd){0} + pv[l / VW][l % VW];
+#else
+        const vd b = __builtin_shuffle(pv[l / VW], (vi){0} + (l % VW));
+#endif
         for (int s = 0; s < NS; ++s) {
             const vd c = ld(C + j * BU + s * VW) * b;
             if (l & 1) o[s] += c; else t[s] -= c;
