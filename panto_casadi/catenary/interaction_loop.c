@@ -402,15 +402,27 @@ AI void recur1(vd *t, const double *C, const vd *pv, cint first, cint kb)
     for (int s = 0; s < NS; ++s) t[s] -= o[s];
 }
 
-/* t = sum_c Ab_c x[c], c < m (Ab the columns, bs each), in four interleaved sums */
+/* t = sum_c Ab_c x[c], c < m (Ab the columns, bs each), in four interleaved sums (sum q
+ * takes the columns c = q mod 4; the loop steps by four, so that the sums stay in registers) */
 AI void block_mv(vd *t, const double *Ab, const double *x, cint m, int nv)
 {
     const int bs = VW * nv;
-    vd acc[4][NVMAX];
-    for (int q = 0; q < 4; ++q) for (int s = 0; s < nv; ++s) acc[q][s] = (vd){0};
-    for (cint c = 0; c < m; ++c)
-        for (int s = 0; s < nv; ++s) acc[c & 3][s] += ld(Ab + c * bs + s * VW) * x[c];
-    for (int s = 0; s < nv; ++s) t[s] = (acc[0][s] + acc[1][s]) + (acc[2][s] + acc[3][s]);
+    vd a0[NVMAX], a1[NVMAX], a2[NVMAX], a3[NVMAX];
+    for (int s = 0; s < nv; ++s) a0[s] = a1[s] = a2[s] = a3[s] = (vd){0};
+    cint c = 0;
+    for (; c + 3 < m; c += 4)
+        for (int s = 0; s < nv; ++s) {
+            a0[s] += ld(Ab + c * bs + s * VW) * x[c];
+            a1[s] += ld(Ab + (c + 1) * bs + s * VW) * x[c + 1];
+            a2[s] += ld(Ab + (c + 2) * bs + s * VW) * x[c + 2];
+            a3[s] += ld(Ab + (c + 3) * bs + s * VW) * x[c + 3];
+        }
+    for (int s = 0; s < nv; ++s) {
+        if (c < m) a0[s] += ld(Ab + c * bs + s * VW) * x[c];
+        if (c + 1 < m) a1[s] += ld(Ab + (c + 1) * bs + s * VW) * x[c + 1];
+        if (c + 2 < m) a2[s] += ld(Ab + (c + 2) * bs + s * VW) * x[c + 2];
+        t[s] = (a0[s] + a1[s]) + (a2[s] + a3[s]);
+    }
 }
 
 /* One block of a sweep: t - C prev, stored to x and kept as the next block's prev. */
