@@ -6,6 +6,9 @@ against the Python loop, with the lumped reference pantograph and the same panto
                                                        # PRM <= 1.3x the lumped chain, statistics
                                                        # within 0.1 % of the Python loop
     python benchmarks/bench_catenary.py --runs 3 --reference-runs 1   # fewer runs
+    python benchmarks/bench_catenary.py --builds       # the compiled loop in each build of its
+                                                       # kernels this processor runs (AVX-512,
+                                                       # AVX2, SSE2), results compared bit for bit
     python benchmarks/bench_catenary.py --profile      # plus the Python loop's pieces per step and
                                                        # a cProfile summary of one compiled run
     python benchmarks/bench_catenary.py --validate     # 250 and 300 km/h beside the EN ranges
@@ -37,6 +40,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from panto_casadi.catenary import compiled_loop  # noqa: E402
 from panto_casadi.catenary import config as ccfg  # noqa: E402
 from panto_casadi.catenary.coupling import LumpedChain, solve_contact  # noqa: E402
 from panto_casadi.catenary.model import build_model  # noqa: E402
@@ -191,6 +195,37 @@ def bench(case, profile: bool, runs: int, reference_runs: int) -> None:
         print(s.getvalue())
 
 
+def builds(case, runs: int) -> None:
+    """The reference case with each build of the C loop's kernels this processor runs, the
+    builds interleaved run by run; their records compared bit for bit."""
+    speed, names = 300.0, compiled_loop.loop_builds()
+    label = {"_v4": "AVX-512 (x86-64-v4)", "_v3": "AVX2 (x86-64-v3)", "_v1": "SSE2 (x86-64)",
+             "": "the one build"}
+    print(f"load average before: {_load()}")
+    make = lambda: LumpedChain.from_config(case.pantograph)  # noqa: E731
+    simulate(case, make(), speed, compiled=True, x_end=1.0)
+    walls, cpus, recs = {b: [] for b in names}, {b: [] for b in names}, {}
+    try:
+        for _ in range(runs):
+            for b in names:
+                compiled_loop._LEVEL = b
+                t, c = time.perf_counter(), time.process_time()
+                r = simulate(case, make(), speed, compiled=True)
+                walls[b].append(time.perf_counter() - t)
+                cpus[b].append(time.process_time() - c)
+                recs[b] = [r.force, r.panhead, r.wire, r.uplift, r.slack]
+    finally:
+        compiled_loop._LEVEL = ""
+    print(f"reference case at {speed:g} km/h, {case.catenary.n_spans} spans, lumped chain, "
+          f"compiled; median of {runs} runs per build, interleaved")
+    for b in names:
+        same = all(np.array_equal(x, y) for x, y in zip(recs[b], recs[names[0]]))
+        print(f"  {label[b]:22s} {pystats.median(walls[b]):6.2f} s wall "
+              f"{pystats.median(cpus[b]):6.2f} s CPU   records "
+              f"{'bit-identical to' if same else 'DIFFER from'} the first build's")
+    print(f"load average after: {_load()}")
+
+
 def validate(case) -> None:
     tables = {}
     for v in case.validation:
@@ -292,6 +327,8 @@ def main() -> None:
     p.add_argument("--reference-runs", type=int, default=5,
                    help="Python-loop runs per pantograph (median; 0 skips them)")
     p.add_argument("--validate", action="store_true", help="both speeds vs EN 50318 ranges")
+    p.add_argument("--builds", action="store_true",
+                   help="the compiled loop in each build of its kernels this processor runs")
     p.add_argument("--convergence", action="store_true", help="the numerical parameter study")
     p.add_argument("--sensitivity", action="store_true", help="the assumed-value study")
     a = p.parse_args()
@@ -302,6 +339,8 @@ def main() -> None:
         sensitivity(case)
     elif a.validate:
         validate(case)
+    elif a.builds:
+        builds(case, max(1, a.runs))
     else:
         bench(case, a.profile, max(1, a.runs), max(0, a.reference_runs))
 
