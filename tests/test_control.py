@@ -384,18 +384,33 @@ def test_the_speed_gate_keeps_the_pantograph_passive_below_it_and_bad_speeds_are
             c.set_line(*bad)
 
 
-def test_the_integral_holds_while_the_contact_is_lost():
+def test_the_integral_sums_every_force_error_but_stops_at_the_force_limit():
+    """The integral is Ts times the sum of the measured force errors, through a rate limit
+    that binds in most samples and through a contact loss (the load cells then read the true
+    force, 0, which the mean contact force counts), and it stops only once the law is beyond
+    the force limit. (Skipping the rate-limited steps biased the integral: the EN 50318
+    reference case's mean drifted to 126 N against 120.)"""
     g = design(PRM, F0, contact_stiffness=K0)
     py = PyController(g)
     py.set_line(160 / 3.6, 60.0, 0.0)
     i_z = 8 + g.n_buffer - 2  # x (4), d, a, buffer, then z
-    for _ in range(200):
-        py.step((0.0, F0 + 5.0))
-    z0 = py.state[i_z]
-    assert z0 > 0.0
-    for _ in range(500):  # the panhead off the wire: the load cells read 0
-        py.step((0.0, 0.0))
-    assert py.state[i_z] == z0
+    rng = np.random.default_rng(1)
+    F = F0 + 3.0 + rng.normal(0.0, 8.0, 3000)
+    F[1000:1010] = 0.0  # 10 ms off the wire
+    u = np.array([py.step((1e-4 * rng.standard_normal(), Fk)) for Fk in F])
+    assert np.mean(np.abs(np.diff(u)) >= g.du_max * (1 - 1e-9)) > 0.5  # the rate limit binds
+    assert np.max(np.abs(u)) < g.u_max
+    assert py.state[i_z] == pytest.approx(g.Ts * np.sum(F - F0), rel=1e-12)
+    # a force error the actuator cannot remove: the command reaches the limit, the integral
+    # stops there (bounded) instead of winding up
+    py.reset()
+    py.set_line(160 / 3.6, 60.0, 0.0)
+    z = []
+    for _ in range(10000):
+        u_k = py.step((0.0, F0 + 50.0))
+        z.append(py.state[i_z])
+    assert u_k == -g.u_max
+    assert z[4999] == z[-1] < g.Ts * 50.0 * 5000
 
 
 def test_the_sensitivity_is_the_ratio_of_an_independent_simulation():

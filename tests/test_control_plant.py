@@ -7,8 +7,10 @@ at 0.1 ms. The loop is C (below), linked with the controller's own controller.c 
 ctrl_law.c as an integrator would link them, and driven through ctypes. At every speed from
 40 to 160 km/h in 10 km/h steps, with the plant nominal and with all its parameters 20 % off
 either way: the active pantograph's sigma (20 Hz low-pass, last two spans) is not above the
-passive one's, no contact loss is added, the commands keep their limits. The same for a
-controller designed on a three-mass chain, on that chain written out here (40-300 km/h)."""
+passive one's, no contact loss is added, the commands keep their limits. The mean contact
+force of the reference pantograph is its static force on lines that make the rate limit bind
+or the contact break. The same for a controller designed on a three-mass chain, on that chain
+written out here (40-300 km/h)."""
 
 from __future__ import annotations
 
@@ -47,12 +49,21 @@ LOOP = r"""
 
 typedef struct { double ma, ka, Dc, Fc, mb, kb, Dd, Fext, k_m, L, d, v, w0; int panhead; } plant;
 
+/* the line's shape: the stiffness's variation at the dropper spacing (relative) and a wire
+   height rising by WIRE_RISE [m] to mid-span and back, (1 - cos) / 2 */
+static double DROPPER_VAR = 0.05, WIRE_RISE = 0.0;
+void set_line_shape(double dropper_var, double wire_rise) {
+  DROPPER_VAR = dropper_var;
+  WIRE_RISE = wire_rise;
+}
+
 static double stiff(const plant* p, double x) {
-  return p->k_m * (1.0 + 0.35 * cos(2.0 * M_PI * x / p->L) + 0.05 * cos(2.0 * M_PI * x / p->d));
+  return p->k_m * (1.0 + 0.35 * cos(2.0 * M_PI * x / p->L)
+                   + DROPPER_VAR * cos(2.0 * M_PI * x / p->d));
 }
 
 static double contact(const plant* p, double x, double y2) {
-  double pen = y2 - p->w0;
+  double pen = y2 - p->w0 - WIRE_RISE * 0.5 * (1.0 - cos(2.0 * M_PI * x / p->L));
   return pen > 0.0 ? stiff(p, x) * pen : 0.0;
 }
 
@@ -133,12 +144,8 @@ int run(const double* prm, double F0, double k_m, double L, double d, double v, 
 """
 
 
-@pytest.fixture(scope="module")
-def loop_library(tmp_path_factory):
-    """The controller designed on Table 2's PRM (mean stiffness 3000 N/m), its C and the loop
-    above in one shared library."""
-    g = design(PRM, F0, contact_stiffness=K_MEAN)
-    d = tmp_path_factory.mktemp("plant")
+def _loop(g, d):
+    """The loop above linked with the C of the controller design ``g`` (built in ``d``)."""
     c_code.write(g, d / "c")
     (d / "loop.c").write_text(LOOP)
     lib = d / "loop.so"
@@ -152,7 +159,17 @@ def loop_library(tmp_path_factory):
     so.run.argtypes = [dp, ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_double,
                        ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.c_long, dp, dp]
     so.run.restype = ctypes.c_int
-    return g, so
+    so.set_line_shape.argtypes = [ctypes.c_double, ctypes.c_double]
+    so.set_line_shape.restype = None
+    return so
+
+
+@pytest.fixture(scope="module")
+def loop_library(tmp_path_factory):
+    """The controller designed on Table 2's PRM (mean stiffness 3000 N/m), its C and the loop
+    above in one shared library."""
+    g = design(PRM, F0, contact_stiffness=K_MEAN)
+    return g, _loop(g, tmp_path_factory.mktemp("plant"))
 
 
 def _pass(so, prm: PRMParams, speed_kmh: float, active: bool):
@@ -189,6 +206,44 @@ def test_active_is_never_worse_than_passive_on_an_independent_plant(loop_library
     assert all(a <= p for _, p, a, _, _ in rows), table
     assert all(la <= lp for *_, lp, la in rows), table
 
+
+
+#: The EN 50318 reference pantograph (panhead first: 7.2 kg, 4200 N/m, 10 N s/m; frame 15 kg,
+#: 50 N/m, 90 N s/m), no friction, 120 N, on its line's mean contact stiffness.
+REF = PRMParams(m_a=15.0, K_c=1 / 50.0, D_c=90.0, F_c=0.0, m_b=7.2, K_d=1 / 4200.0, D_d=10.0)
+F0_REF, K_REF = 120.0, 2724.0
+
+
+@needs_cc
+@pytest.mark.parametrize("speed_kmh, dropper_var, wire_rise", [
+    (160.0, 0.30, 0.0), (300.0, 0.30, 0.0), (300.0, 0.05, 0.1)])
+def test_the_mean_contact_force_is_the_static_force(tmp_path, speed_kmh, dropper_var,
+                                                    wire_rise):
+    """With integral action the measured contact force's mean is the reference, the static
+    force, on this plant too: on a line whose stiffness varies by +-30 % at the dropper
+    spacing (the rate limit then binds in 10-25 % of the samples, and skipping those steps of
+    the integral put the mean at 121.9-122.5 N) and on one whose wire rises by 0.1 m to
+    mid-span (the panhead leaves it in a quarter of the steps; holding the integral then put
+    the mean at 102.4 N, the mean over the contact alone). The passive pantograph's mean is
+    below it by the frame spring's share of the mean lift (117.4-119.9 N)."""
+    g = design(REF, F0_REF, contact_stiffness=K_REF)
+    so = _loop(g, tmp_path)
+    so.set_line_shape(dropper_var, wire_rise)
+    v = speed_kmh / 3.6
+    n = int(round(12 * SPAN / v / 1e-3))
+    dp = ctypes.POINTER(ctypes.c_double)
+    keep = slice(n // 3, None)
+    means = []
+    for active in (0, 1):
+        force, u = np.zeros(n), np.zeros(n)
+        p = (ctypes.c_double * 7)(*REF.as_vector())
+        assert so.run(p, F0_REF, K_REF, SPAN, 6.5, v, active, 0, n, force.ctypes.data_as(dp),
+                      u.ctypes.data_as(dp)) >= 0
+        means.append(float(np.mean(force[keep])))
+        if active:
+            rate = np.mean(np.abs(np.diff(u[keep])) >= g.du_max * (1 - 1e-9))
+    print(f"mean {means[0]:.2f} -> {means[1]:.2f} N, rate-limited {100 * rate:.0f} %")
+    assert means[1] == pytest.approx(F0_REF, abs=0.2)
 
 # ------------------------------------------------------------------- a three-mass chain
 

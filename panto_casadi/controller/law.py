@@ -14,7 +14,7 @@ last command)::
     f    = F - F_ref,  f_d = f - k0 (x[1] - y2s)   force error, contact-force disturbance
     v    = -K [x - x_s, d, a, buffer, z, f_d, f_lp]    the LQR law (:mod:`.design`)
     u    = fmin(fmax(fmin(fmax(v, u_prev - du_max), u_prev + du_max), -u_max), u_max)
-    z   += if_else(contact lost, or u != v and the step pushes v further out, 0, Ts f)
+    z   += if_else(|v| > u_max and the step pushes v further out, 0, Ts f)
     f_lp = beta f_lp + (1 - beta) f                 the weighted, low-passed force error
     b    = buffer[D-1] (or u when D = 0)           the command reaching the lag now
     a_m  = c_a a + (1 - c_a) b,  a = alpha a + (1 - alpha) b
@@ -22,8 +22,11 @@ last command)::
     buffer <- [u, buffer[:-1]]
 
 with v multiplied by the speed gate of :func:`ctrl_line` (1 from the span-passing frequency
-``on_span_hz`` on, else 0: u = 0, the passive pantograph, the integral held), and the contact
-taken as lost while F <= ``contact_force_min_N`` (the integral held: anti-windup).
+``on_span_hz`` on, else 0: u = 0, the passive pantograph, the integral held). The integral's
+anti-windup holds it only while the law is beyond the force limit and the step would push it
+further; it integrates through the rate limit and through contact loss (F = 0 is the contact
+force then), so the mean of the measured force is F_ref (the harmonic law's phasors stop
+learning while F <= ``contact_force_min_N``).
 
 The harmonic law (``law = "harmonic"``, the default) replaces the LQR term by an internal
 model of the span-periodic disturbance: one canceller per harmonic slot j at f_j = n_j v / L
@@ -201,12 +204,17 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     # limits: rate, then force (the result stays within the rate limit)
     u = ca.fmin(ca.fmax(v, u_prev - g.du_max), u_prev + g.du_max)
     u = ca.fmin(ca.fmax(u, -g.u_max), g.u_max)
-    # anti-windup: the integral takes no step that pushes a limited law further out and none
-    # while the contact is lost (the measured force is then the wire's absence, not an error)
+    # anti-windup: the integral takes no step that pushes a law beyond the force limit further
+    # out. The rate limit does not stop it: it only delays the command (the integral's own
+    # share moves by K_z Ts |f|, a fraction of du_max), and skipping the steps taken while it
+    # binds (most samples on the FE line) keeps only the steps of one sign of the force error
+    # per direction of the slew, so the integral would regulate the mean of a biased subset
+    # (+6 N on the EN 50318 reference case). Nor does a contact loss: the load cells then read
+    # the true contact force, 0, which the mean contact force counts; integrating it makes
+    # the long-run mean of the measured force F_ref (README, "the mean contact force").
     if K_h == 0:
         dz = line[0] * g.Ts * f
-        windup = ca.logic_or(ca.logic_not(contact),
-                             ca.logic_and(u != v, (v - u) * (-K[nx + 2 + nb] * dz) > 0))
+        windup = ca.logic_and(ca.fabs(v) > g.u_max, v * (-K[nx + 2 + nb] * dz) > 0)
         z_next = z + ca.if_else(windup, 0, dz)
     else:
         z_next = 0 * z  # the harmonic law has no integral (its mean force is the passive one)

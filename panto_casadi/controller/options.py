@@ -187,8 +187,10 @@ class DesignOptions:
     sensitivity check (which finds |S| > 1 below 1.3 Hz on the friction-free spring model at
     every speed) cannot place the limit; see the README."""
     contact_force_min_N: float = 0.0
-    """A measured contact force at or below this is contact loss [N]: the cancellers and the
-    integral stop learning (anti-windup) until the panhead is back on the wire."""
+    """A measured contact force at or below this is contact loss [N]: the harmonic law's
+    cancellers stop learning until the panhead is back on the wire. The LQR's integral does
+    not stop: the lost contact's 0 N is part of the mean contact force it regulates (see
+    :func:`~.law.ctrl_update`)."""
 
     def validate(self) -> None:
         _check(self, positive=("contact_stiffness_N_per_m", "weight_input",
