@@ -32,17 +32,17 @@
  * forward sweep is y_I = A_I b_I - W_I y_{I-1}, W_I = A_I E_I^T, the back sweep
  * x_I = A_I^T y_I - Z_I x_{I+1}, Z_I = A_I^T E_{I+1}. W_I reads only the last kb entries of
  * y_{I-1} and Z_I the first kb of x_{I+1}: the recursion from block to block is kb
- * multiply-adds of 8-wide vectors (the latency of a few operations per bs DOFs, where a
+ * multiply-adds of vectors (the latency of a few operations per bs DOFs, where a
  * scalar sweep chains two per DOF), and everything else in a block (its share of the product
  * b, A_I b_I) does not wait for the previous block, so the processor overlaps it with the
  * recursion. A block is held in the processor's own vectors (GCC's vector extension), VW
- * doubles each: on x86-64 Linux the kernels (everything below that touches a vector) are built
- * three times from this one file, which includes itself once per instruction set: x86-64-v4
+ * doubles each: on x86-64 Linux the kernels (the sweeps, and cat_run, cat_solve, cat_column
+ * around them: the part of the file after CAT_PASS) are built three times from this one file, which includes itself once per instruction set: x86-64-v4
  * (AVX-512, VW = 8), v3 (AVX2 and FMA, VW = 4) and the SSE2 baseline (VW = 2), and cat_run
  * picks the one this processor runs on its first call, so the cached library moves between
  * machines (cat_run_v4 / _v3 / _v1 are each one, for tests; cat_levels says which run here).
  * Elsewhere (another processor or compiler, or -DCAT_ONE_BUILD) it is built once, VW from the
- * compiler's target. Each lane sees the same operations in the same order whatever VW is, and
+ * compiler's target (clang included). Each lane sees the same operations in the same order whatever VW is, and
  * it is compiled with -ffp-contract=off: no a*b+c becomes a fused multiply-add, so the builds
  * round alike (bit-identical results), and a result does not depend on how a loop was split
  * between vector and scalar code (the alignment of the arrays it got).
