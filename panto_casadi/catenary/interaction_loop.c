@@ -37,15 +37,17 @@
  * b, A_I b_I) does not wait for the previous block, so the processor overlaps it with the
  * recursion. A block is held in the processor's own vectors (GCC's vector extension), VW
  * doubles each: on x86-64 Linux the kernels (the sweeps, and cat_run, cat_solve, cat_column
- * around them: the part of the file after CAT_PASS) are built three times from this one file, which includes itself once per instruction set: x86-64-v4
- * (AVX-512, VW = 8), v3 (AVX2 and FMA, VW = 4) and the SSE2 baseline (VW = 2), and cat_run
- * picks the one this processor runs on its first call, so the cached library moves between
- * machines (cat_run_v4 / _v3 / _v1 are each one, for tests; cat_levels says which run here).
+ * around them: the part of the file after CAT_PASS) are built three times from this one
+ * file, which includes itself once per instruction set: x86-64-v4 (AVX-512, VW = 8), v3
+ * (AVX2 and FMA, VW = 4) and the SSE2 baseline (VW = 2), and cat_run picks the one this
+ * processor runs on its first call, so the cached library moves between machines
+ * (cat_run_v4 / _v3 / _v1 are each one, for tests; cat_levels says which run here).
  * Elsewhere (another processor or compiler, or -DCAT_ONE_BUILD) it is built once, VW from the
- * compiler's target (clang included). Each lane sees the same operations in the same order whatever VW is, and
- * it is compiled with -ffp-contract=off: no a*b+c becomes a fused multiply-add, so the builds
- * round alike (bit-identical results), and a result does not depend on how a loop was split
- * between vector and scalar code (the alignment of the arrays it got).
+ * compiler's target (clang included). Each lane sees the same operations in the same order
+ * whatever VW is, and it is compiled with -ffp-contract=off: no a*b+c becomes a fused
+ * multiply-add, so the builds round alike (bit-identical results), and a result does not
+ * depend on how a loop was split between vector and scalar code (the alignment of the
+ * arrays it got).
  *
  * A pantograph is a CasADi-generated function (x, F, p) -> (x_next, z, res) called through its
  * pointer: x its state at the start of the step, F the contact force at the end of the step
@@ -284,7 +286,8 @@ static int level(void)
     if (!lv) {
         __builtin_cpu_init();
 #if __GNUC__ >= 12
-        const int v4 = __builtin_cpu_supports("x86-64-v4"), v3 = __builtin_cpu_supports("x86-64-v3");
+        const int v4 = __builtin_cpu_supports("x86-64-v4");
+        const int v3 = __builtin_cpu_supports("x86-64-v3");
 #else
         const int v3 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")
                        && __builtin_cpu_supports("bmi") && __builtin_cpu_supports("bmi2");
