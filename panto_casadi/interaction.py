@@ -18,7 +18,7 @@ from pathlib import Path
 from . import config as config_mod
 from . import outputs, pipeline_interaction, runfiles
 from .catenary import config as catenary_config
-from .cli import Progress, default_out, entry_point, out_folder, parse_speeds
+from .cli import ArgumentParser, Progress, default_out, entry_point, out_folder, parse_speeds
 from .errors import InputError
 from .reports import interaction as report
 from .reports import wrote as wrote_line
@@ -50,9 +50,8 @@ tables), 2 bad input, 3 solver failure, 130 SIGINT, 143 SIGTERM."""
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="python -m panto_casadi.interaction",
-                                description=DESCRIPTION,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = ArgumentParser(prog="python -m panto_casadi.interaction", description=DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", type=Path,
                    help="a catenary case (YAML with a 'catenary' section) or a pantograph config")
     p.add_argument("--catenary", type=Path, default=None,

@@ -185,6 +185,10 @@ def test_parse_speeds(speeds, expected):
     (["--speeds", "80:inf:10"], "--speeds: need 0 < FROM <= TO"),
     # the output folder is checked before any pass (no progress line before the refusal)
     (["--speeds", "200", "--spans", "3", "--out", ROOT / "pyproject.toml"], "is a file"),
+    # argparse's own refusals are one line too, as in every other command (not the usage)
+    (["--out", ""], "error: argument --out: must name a folder, got an empty string (see "),
+    (["--bogus"], "error: unrecognized arguments: --bogus (see "),
+    (["--spans", "2.5"], "error: argument --spans: invalid int value: '2.5' (see "),
 ])
 def test_bad_train_and_sweep_options_are_one_line(capfd, args, message):
     code, _, err = in_process(capfd, interaction.main, CATENARY, *args)
