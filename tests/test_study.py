@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,20 @@ def test_grid_slopes_of_a_linear_response_are_exact():
 def test_one_level_has_no_slope():
     s = sensitivity.grid_slopes([np.array([1.0]), np.array([0.0, 1.0])], np.array([[1.0, 3.0]]))
     assert math.isnan(s[0]) and s[1] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("n_ok", [0, 1, 2])
+def test_regression_of_too_few_successes_is_nan_without_numpy_warnings(n_ok):
+    # a study whose variants all (or all but one or two) failed: NaN sensitivities, and no
+    # RuntimeWarning of NumPy's on stderr (an empty mean and std warn)
+    X = np.array([[1.0, 2.0], [2.0, 1.0], [3.0, 5.0], [4.0, 3.0]])
+    y = np.full(4, np.nan)
+    y[:n_ok] = [1.0, 3.0][:n_ok]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = sensitivity.regression(X, y)
+    assert r["n"] == n_ok and math.isnan(r["r2"])
+    assert np.isnan(r["src"]).all() and np.isnan(r["slope"]).all()
 
 
 def test_regression_of_a_linear_response():

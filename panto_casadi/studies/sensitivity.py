@@ -37,6 +37,8 @@ def regression(X: np.ndarray, y: np.ndarray) -> dict:
     nan = np.full(k, np.nan)
     out = {"src": nan.copy(), "slope": nan.copy(), "elasticity": nan.copy(), "r2": math.nan,
            "n": int(y.size)}
+    if y.size < 3:  # at least keys + 2 rows; and no NumPy warning on an empty set
+        return out
     sx, sy = X.std(axis=0), y.std()
     live = sx > 1e-14 * np.maximum(np.abs(X).max(axis=0, initial=0), 1e-300)
     if y.size < live.sum() + 2 or not sy > 0 or not live.any():
