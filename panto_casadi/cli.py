@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 import errno
 import math
+import os
 import re
+import select
 import signal
 import sys
 import threading
@@ -128,7 +130,8 @@ def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) 
     """Run ``main`` and turn every error into one line on stderr, never a traceback.
 
     Exit status: 0 success, 2 bad input (config, data, operating point, output folder), 3 a
-    solver failure (or an internal error), 130 SIGINT (Ctrl-C), 143 SIGTERM.
+    solver failure (or an internal error), 130 SIGINT (Ctrl-C), 143 SIGTERM, 141 the reader of
+    stdout went away (``| head``: no message, as a SIGPIPE would end a C program).
     """
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, _on_signal)
@@ -137,6 +140,7 @@ def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) 
     try:
         code = main(argv)
         check_interrupt()
+        sys.stdout.flush()
     except InputError as e:
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
@@ -150,6 +154,8 @@ def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) 
         print("interrupted (SIGTERM)", file=sys.stderr)
         sys.exit(143)
     except Exception as e:  # a bug, or a CasADi error no check foresaw: still one line
+        if isinstance(e, BrokenPipeError) and _stdout_closed():
+            sys.exit(141)
         if _received:  # the handler's exception surfaced through C code as another error
             term = _received[-1] == signal.SIGTERM
             print(f"interrupted ({'SIGTERM' if term else 'SIGINT'})", file=sys.stderr)
@@ -162,6 +168,23 @@ def run(main: Callable[[list[str] | None], int], argv: list[str] | None = None) 
         print(f"error: internal error, {msg}", file=sys.stderr)
         sys.exit(3)
     sys.exit(code or 0)
+
+
+def _stdout_closed() -> bool:
+    """True when stdout is a pipe whose reader has gone (``... | head``); stdout then points at
+    /dev/null so that the interpreter's last flush does not fail again."""
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        if not any(ev & select.POLLERR for _, ev in poller.poll(0)):
+            return False
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, fd)
+        os.close(null)
+        return True
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 def entry_point(main: Callable[[list[str] | None], int]) -> Callable[[], None]:

@@ -73,3 +73,20 @@ def test_ctrl_c_during_the_pool_workers_start_up_prints_no_worker_traceback(tmp_
                        text=True, env=env, cwd=tmp_path, timeout=60, start_new_session=True)
     assert p.returncode == 130, p.stderr
     assert p.stderr.strip() == "parent: interrupted"  # the parent's line, nothing from a worker
+
+
+def test_a_closed_stdout_ends_quietly_with_141(tmp_path):
+    # `python -m panto_casadi.pam CONFIG | head -1`: the reader goes before the report is
+    # printed; the command ends as a SIGPIPE would end a C program (141, no message), not in
+    # "error: internal error, BrokenPipeError" and 3. The read end is closed before the child
+    # has even imported, so every write of the report meets a broken pipe.
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "panto_casadi.pam", str(DSA150), "--out",
+                          str(out), "--quiet"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, env=env, cwd=ROOT)
+    p.stdout.close()
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 141, err
+    assert err.decode().strip() == ""
+    assert (out / "pam.json").is_file()  # the set was published before the report
