@@ -280,6 +280,9 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
                              "articulated model (omit --catenary for the controller alone)")
         for v in speeds:
             catenary_config.check_speed(case.catenary, v, "--speed")
+        if reference_speed is not None and not reference_speed >= 0:
+            raise InputError(f"--reference-speed: must be > 0 km/h, or 0 for no reference "
+                             f"run, got {reference_speed:g}")
         ref_speed = (max((c.speed_kmh for c in case.validation), default=0.0)
                      if reference_speed is None else reference_speed)
         if ref_speed:

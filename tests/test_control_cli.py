@@ -191,6 +191,10 @@ def test_a_chain_without_a_static_force_is_refused_in_one_line(tmp_path, capfd, 
                   "fast"], "--speed"),
     (lambda tmp: [DSA150, "--out", _out_with_result(tmp), "--catenary", CATENARY, "--speed",
                   "900"], "at or above the wave speed"),
+    # 0 is allowed (no reference run), so the message must not say "> 0" alone
+    (lambda tmp: [DSA150, "--out", _out_with_result(tmp), "--catenary", CATENARY, "--speed",
+                  "100", "--reference-speed", "-1"],
+     "--reference-speed: must be > 0 km/h, or 0 for no reference run, got -1"),
 ])
 def test_bad_input_is_one_line(tmp_path, capfd, args, message):
     code, _, err = in_process(capfd, control.main, *args(tmp_path))
