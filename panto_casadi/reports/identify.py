@@ -48,7 +48,8 @@ def prm_table(res: IdentifyResult, unc=None, table2: bool = True) -> str:
     p = res.prm
     iv = (f"{'std':>11}{'95 % interval (*)':>26}{'robust 95 % (**)':>26}" if unc is not None
           else "")
-    t2 = f"{'paper Table 2':>16}{'deviation':>11}" if table2 else ""
+    # without Table 2 its 27 columns stay blank: the fixed rows' "(fixed)" sits there
+    t2 = f"{'paper Table 2':>16}{'deviation':>11}" if table2 else f"{'':27}"
     add(f"{'':6}{'identified':>14}{iv}{t2}  unit")
     for i, k in enumerate(("m_a", "K_c", "D_c", "F_c")):
         v, ref = getattr(p, k), PAPER_TABLE2[k]
@@ -58,7 +59,7 @@ def prm_table(res: IdentifyResult, unc=None, table2: bool = True) -> str:
             rlo, rhi = unc.ci95_hac[i]
             iv = (f"{unc.std[i]:11.3g}{f'[{lo:.6g}, {hi:.6g}]':>26}"
                   f"{f'[{rlo:.6g}, {rhi:.6g}]':>26}")
-        t2 = f"{ref:16.5g}{100 * (v / ref - 1):+10.1f}%" if table2 else ""
+        t2 = f"{ref:16.5g}{100 * (v / ref - 1):+10.1f}%" if table2 else f"{'':27}"
         add(f"{k:6}{v:14.5g}{iv}{t2}  {UNITS[k]}")
     pad = " " * 63 if unc is not None else ""
     for k in ("m_b", "K_d", "D_d"):
