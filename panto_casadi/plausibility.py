@@ -5,9 +5,10 @@ Before: the PAM's operating point must have the panhead above pivot 1 and the co
 must stay positive through the step (:func:`check_operating_point`, an InputError).
 
 After: an identified parameter whose 95 % interval contains zero (the record cannot identify
-it), a frame mass or compliance more than FRAME_FACTOR from the PAM's frame equivalent at M5,
-and a misfit above the stated levels are flags: one line each, printed in the report and kept
-in result.json under "flags". A run with flags still exits 0, with the flags shown.
+it; for a step response the interval robust to autocorrelated residuals), a frame mass or
+compliance more than FRAME_FACTOR from the PAM's frame equivalent at M5, and a misfit above
+the stated levels are flags: one line each, printed in the report and kept in result.json
+under "flags". A run with flags still exits 0, with the flags shown.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ def check_operating_point(op, delta_Fy: float) -> None:
 def interval_flags(intervals: dict[str, tuple[float, float]]) -> list[str]:
     """A flag for each parameter whose 95 % interval contains zero."""
     return [f"{name}: its 95 % interval [{lo:.3g}, {hi:.3g}] contains zero: the record "
-            "cannot identify it (a record too short to show the decay, e.g. step.horizon?)"
+            "cannot identify it (a record too short to show the decay, step.horizon, or a "
+            "step too small beside the dry friction, step.delta_Fy?)"
             for name, (lo, hi) in intervals.items() if lo <= 0 <= hi]
 
 

@@ -63,8 +63,10 @@ def time_flags(run: IdentifyRun) -> list[str]:
     if res.prm is None or run.validation is None:
         return []
     unc = run.validation.uncertainty
-    intervals = {n: (float(unc.ci95[i, 0]), float(unc.ci95[i, 1]))
-                 for i, n in enumerate(unc.names)}
+    # The robust (Newey-West) interval: the white-noise one is 15-40x too narrow for the
+    # smooth, autocorrelated misfit of a model reduction and would hide an unidentifiable D_c.
+    ci = unc.ci95_hac if unc.ci95_hac is not None else unc.ci95
+    intervals = {n: (float(ci[i, 0]), float(ci[i, 1])) for i, n in enumerate(unc.names)}
     pam = run.references.pam
     return plausibility.time_flags(res.prm, intervals, float(res.fit.get("nrmse", 0.0)),
                                    pam.op if pam is not None else None)

@@ -707,6 +707,22 @@ def test_identified_values_no_engineer_would_accept_are_flagged():
     assert "[-0.034, 0.037] contains zero" in flags[0]
     assert plausibility.time_flags(prm.replace(m_a=15.05), {"D_c": (0.66, 0.68)}, 0.0014,
                                    op) == []
+    # a step response is judged by its robust interval: a D_c whose white-noise interval
+    # excludes zero but whose interval robust to the autocorrelated misfit does not (a +5 N
+    # step on a DSA150 variant: D_c 0.046 N s/m, robust [-0.228, 0.320]) is flagged
+    import numpy as np
+
+    from panto_casadi import results
+    unc = SimpleNamespace(names=("m_a", "K_c", "D_c", "F_c"),
+                          ci95=np.array([[15.0, 15.1], [0.0099, 0.0101], [0.03, 0.06], [1.0, 1.1]]),
+                          ci95_hac=np.array([[14.9, 15.2], [0.0098, 0.0102], [-0.228, 0.320],
+                                             [0.9, 1.2]]))
+    run = SimpleNamespace(result=SimpleNamespace(prm=prm.replace(m_a=15.05, D_c=0.046),
+                                                 fit={"nrmse": 0.0014}),
+                          validation=SimpleNamespace(uncertainty=unc),
+                          references=SimpleNamespace(pam=None))
+    (robust,) = results.time_flags(run)
+    assert robust.startswith("D_c: its 95 % interval [-0.228, 0.32] contains zero"), robust
     # an order-2 fit of a three-mass record (8.1 dB / 45.6 deg) and a receptance declared as
     # apparent mass (m1 = 2.4e-9 kg)
     (misfit,) = plausibility.frequency_flags({}, 8.1, 45.6, masses=(7.0, 15.0))
