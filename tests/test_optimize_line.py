@@ -78,6 +78,8 @@ def test_command_end_to_end(command_run, capsys):
     assert "viscous: " in text and "# optimizer: was 0.48, bounds 0.48..60" in text
     cfg = config.load(out / "optimum.yaml")
     assert cfg.pam.joints.joint1.viscous == best["values"]["pam.joints.joint1.viscous"]
+    # another design: its own name (its own results folder) and no Table 2 beside it
+    assert cfg.name == "dsa150_optimum" and not cfg.paper_table2
     with open(out / "history.csv") as f:
         rows = list(csv.DictReader(f))
     assert [int(r["n"]) for r in rows] == [1, 2, 3]

@@ -117,9 +117,17 @@ def optimum_yaml(run: OptimizeRun, config_name: str, source) -> str:
     line); the original's comments are in ``source``."""
     tr = run.trace
     best = tr.evaluations[tr.best]
-    text = yaml.safe_dump(run.best_config, sort_keys=False, default_flow_style=False)
+    # Another design than the original's: its own name (identify then writes its own folder,
+    # results/<name>_optimum/, instead of replacing the baseline's set), and not the paper's
+    # pantograph, so no Table 2 beside it.
+    cfg = dict(run.best_config)
+    base_name = str(cfg.get("name", config_name))
+    cfg["name"] = f"{base_name}_optimum"
+    cfg.pop("paper_table2", None)
+    text = yaml.safe_dump(cfg, sort_keys=False, default_flow_style=False)
     marks = {v.key.path: (f"optimizer: was {tr.baseline.values[v.key.path]:g}, bounds "
                           f"{v.lo:g}..{v.hi:g}") for v in tr.variables}
+    marks["name"] = f"the optimum of {base_name}"
     out, stack = [], []
     for line in text.splitlines():
         m = re.match(r"^(\s*)(- )?([A-Za-z_][A-Za-z0-9_]*):", line)
