@@ -146,9 +146,10 @@ def _response(model: PAM, op: OperatingPoint, delta_Fy: float, sample: float, su
     low, high = np.rad2deg(alpha1.min()), np.rad2deg(alpha1.max())
     if low < contact:
         raise InputError(
-            f"step.delta_Fy: alpha1 falls to {low:.2f} deg, {contact - low:.2f} deg below the "
-            f"contact angle {contact:g} deg where the contact force would vanish; "
-            "use a smaller step"
+            f"step.delta_Fy: {delta_Fy:+g} N takes alpha1 down to {low:.2f} deg, "
+            f"{contact - low:.2f} deg below pam.contact.start_deg = {contact:g} deg, where the "
+            "contact law's force vanishes (a positive step presses the panhead down); use a "
+            "smaller |step.delta_Fy|"
         )
     top = model.config.range_deg[1]
     if bad.size or high > top:
