@@ -95,7 +95,8 @@ def test_step_below_breakaway_leaves_the_frame_stuck(damped):
 
 
 def test_step_below_the_contact_angle_is_refused(damped):
-    with pytest.raises(InputError, match=r"step.delta_Fy: .* takes alpha1 down to .* below pam.contact.start_deg"):
+    with pytest.raises(InputError,
+                       match=r"step.delta_Fy: .* takes alpha1 down to .* below pam.contact.start"):
         step.simulate(*damped, 60.0, 5.0, 1e-3)
 
 
