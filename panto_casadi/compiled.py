@@ -21,6 +21,15 @@ folder (not a link) owned by the user and writable by nobody else; otherwise (e.
 temporary folder of its own. Beside each library its SHA-256 is recorded (``<lib>.sha256``) and
 checked before every load: a library that does not match, or is not a regular file of the user,
 is compiled again, never loaded.
+
+A generated Function's library is found by the hash of its C code, so finding it costs the
+symbolic build and the code generation that produce that code (the PAM's step: ~0.07 s of CPU
+on every run). :func:`keyed_function` skips both on a warm run: it also records, under a hash
+of everything the code is made from (the caller's inputs key, the compiler, its flags and the
+CasADi version), which library that code went into (``<name>_inputs_<hash>.txt``, one line,
+the library's file name), and loads that library, still only if :func:`verified`, without
+building the Function. Any change of the inputs gives another key: the Function is built and
+its code looked up (and compiled if new) as before.
 """
 
 from __future__ import annotations
@@ -28,11 +37,12 @@ from __future__ import annotations
 import atexit
 import hashlib
 import os
+import re
 import shutil
 import stat
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -199,3 +209,45 @@ def compile_function(f: ca.Function, flags: tuple[str, ...] = ("-O2",)) -> ca.Fu
     Raises CompilerMissing if there is no C compiler, SolverError if the compilation fails.
     """
     return ca.external(f.name(), str(function_library(f, flags)))
+
+
+def _indexed(index: Path, name: str) -> Path | None:
+    """The library an inputs index names, if the index is a regular file of this user naming a
+    ``<name>_<hash>.so`` beside it that is :func:`verified`; else None."""
+    if not _ours(index, folder=False):
+        return None
+    try:
+        lib_name = index.read_text().strip()
+    except (OSError, UnicodeDecodeError):
+        return None
+    if not re.fullmatch(re.escape(name) + r"_[0-9a-f]{24}\.so", lib_name):
+        return None
+    lib = index.with_name(lib_name)
+    return lib if verified(lib) else None
+
+
+def keyed_function(name: str, inputs_key: str, build: Callable[[], ca.Function],
+                   flags: tuple[str, ...] = ("-O2",)) -> ca.Function:
+    """The Function ``build()`` (named ``name``) as an external Function from the cache,
+    without calling ``build`` when a library recorded for the same ``inputs_key``, compiler,
+    flags and CasADi version is there and :func:`verified` (module docstring).
+
+    ``inputs_key`` must determine ``build()``'s generated code entirely (the caller's numbers,
+    options and a hash of the source that builds it). Otherwise ``build()`` runs and its
+    library is found or compiled by :func:`function_library`, and recorded under the key.
+
+    Raises CompilerMissing if there is no C compiler, SolverError if the compilation fails.
+    """
+    cc = require_compiler(f"compiling {name}")
+    key = hashlib.sha256("\n".join([name, inputs_key, cc, *flags, ca.__version__]).encode())
+    index = trusted_cache() / f"{name}_inputs_{key.hexdigest()[:24]}.txt"
+    lib = _indexed(index, name)
+    if lib is None:
+        f = build()
+        if f.name() != name:
+            raise ValueError(f"keyed_function: build() made {f.name()!r}, not {name!r}")
+        lib = function_library(f, flags)
+        if lib.parent == index.parent:  # the same trusted folder
+            fileio.write_text(index, lib.name + "\n")
+            os.chmod(index, 0o644)
+    return ca.external(name, str(lib))

@@ -24,6 +24,7 @@ panhead guidance adds one on y. The time-stepping treatment is in :mod:`panto_ca
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 
 import casadi as ca
@@ -127,9 +128,27 @@ def _gravity_potential(pam: PAMConfig, c: dict):
                 + b.panhead_support.mass * c["y5"] + b.panhead.mass * c["y6"])
 
 
+#: The config of every model :func:`build` made, as its exact ``repr`` (floats round-trip).
+_BUILT: weakref.WeakKeyDictionary[PAM, str] = weakref.WeakKeyDictionary()
+
+
+def fingerprint(model: PAM) -> str | None:
+    """The exact text of the config ``model`` was built from by :func:`build` (with this
+    module's source, it determines every expression of the model), or None for a PAM made
+    any other way (e.g. ``dataclasses.replace`` of a built one), whose expressions nothing
+    vouches for."""
+    return _BUILT.get(model)
+
+
 def build(pam: PAMConfig) -> PAM:
     """Derive the PAM's equations of motion (7) from the Lagrangian (1) and Rayleigh function (2).
     """
+    model = _build(pam)
+    _BUILT[model] = repr(pam)
+    return model
+
+
+def _build(pam: PAMConfig) -> PAM:
     alpha1, y = ca.SX.sym("alpha1"), ca.SX.sym("y")
     q = ca.vertcat(alpha1, y)
     qd = ca.SX.sym("qd", 2)

@@ -31,14 +31,39 @@ callers rely on)::
 
 Without the optional inputs the step is the one the identification's reference comes from;
 with F_act = 0 the actuated step gives the same numbers bit for bit (tested).
+
+:func:`compiled_step` is the step compiled to machine code. On a warm run it is loaded from the
+cache without being built (the symbolic build and CSE of the step and its code generation cost
+~0.07 s of CPU): the library is found by a key of everything the step's code is made from, the
+exact config text of the model (:func:`panto_casadi.models.pam.fingerprint`), the step's
+options and the SHA-256 of the source of this module and of every module of the project it
+imports (:data:`STEP_SOURCES`; the C compiler, its flags and the CasADi version are added by
+:func:`panto_casadi.compiled.keyed_function`). A change of any of them builds the step again.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import sys
+from pathlib import Path
+
 import casadi as ca
 
-from ..models.pam import PAM
+from ..compiled import compile_function, keyed_function
+from ..models.pam import PAM, fingerprint
 from .friction import build_step
+
+#: The modules whose source makes the step's code: this module and every module of the project
+#: it imports, directly or not (tests/test_pam_step_cache.py checks the list against a fresh
+#: interpreter's imports).
+STEP_SOURCES = (
+    "panto_casadi", "panto_casadi.compiled", "panto_casadi.config", "panto_casadi.errors",
+    "panto_casadi.fileio", "panto_casadi.models", "panto_casadi.models.kinematics",
+    "panto_casadi.models.pam", "panto_casadi.reading", "panto_casadi.schema",
+    "panto_casadi.simulation", "panto_casadi.simulation.friction",
+    "panto_casadi.simulation.pam_forces",
+)
 
 
 def raising_torque_input(model: PAM):
@@ -104,3 +129,36 @@ def pam_step(model: PAM, *, torque_input: bool = False, actuator: bool = False,
     friction_options.setdefault("inline", False)
     return build_step(model.q, model.qd, ca.vertcat(*u), model.M, F, kappa * model.mu,
                       name=name, **friction_options)
+
+
+def sources_digest(paths: tuple[Path, ...]) -> str:
+    """SHA-256 of the files ``paths``, each with its name and length."""
+    h = hashlib.sha256()
+    for p in paths:
+        data = Path(p).read_bytes()
+        h.update(f"{Path(p).name} {len(data)}\n".encode())
+        h.update(data)
+    return h.hexdigest()
+
+
+@functools.cache
+def step_sources_digest() -> str:
+    """:func:`sources_digest` of :data:`STEP_SOURCES`, taken once per process: the source of the
+    modules as this process imported them."""
+    return sources_digest(tuple(Path(sys.modules[m].__file__) for m in STEP_SOURCES))
+
+
+def compiled_step(model: PAM, flags: tuple[str, ...] = ("-O2",), **options) -> ca.Function:
+    """:func:`pam_step` ``(model, **options)`` as an external Function compiled with ``flags``
+    (the same library, hence the same numbers bit for bit), loaded from the cache without
+    building the step when its key (module docstring) was recorded; a model not made by
+    :func:`panto_casadi.models.pam.build` is always built.
+
+    Raises CompilerMissing if there is no C compiler, SolverError if the compilation fails.
+    """
+    fp = fingerprint(model)
+    if fp is None:
+        return compile_function(pam_step(model, **options), flags)
+    key = "\n".join([fp, repr(sorted(options.items())), step_sources_digest()])
+    return keyed_function(options.get("name", "pam_step"), key,
+                          lambda: pam_step(model, **options), flags)

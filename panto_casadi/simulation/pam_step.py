@@ -86,7 +86,9 @@ def _simulator(model: PAM, n_steps: int, jit: bool) -> ca.Function:
     sims = _SIMULATORS.setdefault(model, {})
     key = (n_steps, jit)
     if key not in sims:
-        sims[key] = build_simulator(pam_forces.pam_step(model), n_steps, jit=jit)
+        # Compiled: loaded from the cache without the symbolic build on a warm run.
+        step = pam_forces.compiled_step(model) if jit else pam_forces.pam_step(model)
+        sims[key] = build_simulator(step, n_steps)
     return sims[key]
 
 
