@@ -144,3 +144,12 @@ def test_a_bad_index_or_library_is_never_loaded(dsa150, builds, cache):
     pam_forces.compiled_step(model)
     assert builds[0] == n + 2
     assert compiled.verified(lib)  # compiled again, with its record
+
+
+def test_the_responses_y5_is_the_models_position(dsa150):
+    model = build(dsa150.pam)
+    a = np.linspace(0.55, 0.7, 301)
+    y = np.linspace(-0.01, 0.01, 301)
+    want = [float(model.positions(alpha1=ai, y=yi)["y5"]) for ai, yi in zip(a, y)]
+    got = pam_step._height(model).map(a.size)(a, y).full().ravel()
+    assert np.array_equal(got, want)

@@ -76,8 +76,8 @@ class StepResponse:
         }
 
 
-#: Each model's simulators by (n_steps, jit), alive as long as the model: a sweep's thousand
-#: variants leave nothing behind once their models are gone.
+#: Each model's simulators by (n_steps, jit) (and its y5 Function), alive as long as the
+#: model: a sweep's thousand variants leave nothing behind once their models are gone.
 _SIMULATORS: weakref.WeakKeyDictionary[PAM, dict] = weakref.WeakKeyDictionary()
 
 
@@ -90,6 +90,17 @@ def _simulator(model: PAM, n_steps: int, jit: bool) -> ca.Function:
         step = pam_forces.compiled_step(model) if jit else pam_forces.pam_step(model)
         sims[key] = build_simulator(step, n_steps)
     return sims[key]
+
+
+def _height(model: PAM) -> ca.Function:
+    """y5(alpha1, y) [m] of ``model.positions`` alone, once per model: mapped over a response
+    it costs a fifth of the seventeen positions (the same numbers)."""
+    sims = _SIMULATORS.setdefault(model, {})
+    if "y5" not in sims:
+        alpha1, y = ca.SX.sym("alpha1"), ca.SX.sym("y")
+        y5 = model.positions(alpha1=alpha1, y=y)["y5"]
+        sims["y5"] = ca.Function("pam_y5", [alpha1, y], [y5])
+    return sims["y5"]
 
 
 def _run(model: PAM, op: OperatingPoint, delta_Fy: float, horizon: float, sample: float,
@@ -160,7 +171,7 @@ def _response(model: PAM, op: OperatingPoint, delta_Fy: float, sample: float, su
     if max_res > RES_TOL:
         raise SolverError(f"PAM step: time stepping did not converge (residual {max_res:.2e})")
     y = np.concatenate([[op.y], Q[1]])
-    y5 = model.positions.map(alpha1.size)(alpha1=alpha1, y=y)["y5"].full().ravel()
+    y5 = _height(model).map(alpha1.size)(alpha1, y).full().ravel()
     return StepResponse(t=np.arange(alpha1.size) * sample, alpha1=alpha1, y=y, y5=y5 - op.y5,
                         alpha1_dot=V[0], y_dot=V[1],
                         delta_Fy=delta_Fy, F_y0=op.contact_force, undamped=undamped,
