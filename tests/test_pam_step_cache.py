@@ -15,6 +15,7 @@ from panto_casadi import compiled
 from panto_casadi.models import steady
 from panto_casadi.models.pam import build, fingerprint
 from panto_casadi.simulation import pam_forces, pam_step
+from panto_casadi.simulation.friction import build_simulator
 
 pytestmark = pytest.mark.skipif(compiled.compiler() is None, reason="needs a C compiler")
 
@@ -110,14 +111,44 @@ def test_the_source_digest_follows_every_byte(tmp_path):
     assert pam_forces.sources_digest((a, b)) == d
 
 
-def test_step_sources_are_every_module_the_step_imports():
-    code = ("import sys, panto_casadi.simulation.pam_forces as f; "
+@pytest.mark.parametrize(("module", "declared"), [
+    ("panto_casadi.simulation.pam_forces", "STEP_SOURCES"),
+    ("panto_casadi.simulation.pam_step", "CHUNK_SOURCES")])
+def test_the_sources_are_every_module_the_builder_imports(module, declared):
+    code = (f"import sys, {module} as f; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'panto_casadi')); "
-            "print(sorted(f.STEP_SOURCES))")
+            f"print(sorted(f.{declared}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, check=True).stdout.splitlines()
-    imported, declared = eval(out[0]), eval(out[1])
-    assert set(imported) <= set(declared), set(imported) - set(declared)
+    imported, listed = eval(out[0]), eval(out[1])
+    assert set(imported) <= set(listed), set(imported) - set(listed)
+
+
+@pytest.mark.parametrize("n_steps", [1234, 2 * pam_step.CHUNK])
+def test_the_compiled_chunks_are_the_single_steps_bit_for_bit(dsa150, cache, n_steps):
+    model = build(dsa150.pam)
+    op = steady.solve(model)
+    chunks = pam_step._simulator(model, n_steps, jit=True)
+    single = build_simulator(pam_forces.compiled_step(model), n_steps)
+    args = dict(q0=[op.alpha1, op.y], v0=[0, 0], phi0=[0, 0], u=[op.contact_force - 20, 1.0],
+                h=1e-3)
+    a, b = chunks(**args), single(**args)
+    for k in ("Q", "V", "PHI", "RES"):
+        assert a[k].shape == (b[k].shape[0], n_steps)
+        assert np.array_equal(a[k].full(), b[k].full()), k
+
+
+def test_a_changed_chunk_source_builds_again(dsa150, builds, monkeypatch):
+    model = build(dsa150.pam)
+    pam_step.chunk(model)
+    n = builds[0]
+    pam_step.chunk(build(dsa150.pam))
+    assert builds[0] == n
+    real = pam_forces.modules_digest
+    monkeypatch.setattr(pam_forces, "modules_digest",
+                        lambda m: real(m) if m != pam_step.CHUNK_SOURCES else "changed")
+    pam_step.chunk(model)
+    assert builds[0] == n + 1
 
 
 def test_a_model_not_made_by_build_is_always_built(dsa150, builds):
@@ -134,7 +165,7 @@ def test_a_bad_index_or_library_is_never_loaded(dsa150, builds, cache):
     model = build(dsa150.pam)
     pam_forces.compiled_step(model)
     assert builds[0] == 1  # no index: built (and its library found by the code's hash)
-    (index,) = cache.glob("pam_step_inputs_*.txt")
+    (index,) = cache.glob("pam_step_inputs_*.txt")  # only the step's, not the chunk's
     lib = cache / index.read_text().strip()
     n = builds[0]
     index.write_text("../pam_step_" + "0" * 24 + ".so\n")  # outside the cache: refused

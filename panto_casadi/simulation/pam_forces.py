@@ -142,23 +142,36 @@ def sources_digest(paths: tuple[Path, ...]) -> str:
 
 
 @functools.cache
+def modules_digest(modules: tuple[str, ...]) -> str:
+    """:func:`sources_digest` of the (imported) ``modules``, taken once per process: their
+    source as this process imported it."""
+    return sources_digest(tuple(Path(sys.modules[m].__file__) for m in modules))
+
+
 def step_sources_digest() -> str:
-    """:func:`sources_digest` of :data:`STEP_SOURCES`, taken once per process: the source of the
-    modules as this process imported them."""
-    return sources_digest(tuple(Path(sys.modules[m].__file__) for m in STEP_SOURCES))
+    """:func:`modules_digest` of :data:`STEP_SOURCES`."""
+    return modules_digest(STEP_SOURCES)
+
+
+def step_key(model: PAM, **options) -> str | None:
+    """The text that determines the code of :func:`pam_step` ``(model, **options)`` (module
+    docstring), None for a model not made by :func:`panto_casadi.models.pam.build`."""
+    fp = fingerprint(model)
+    if fp is None:
+        return None
+    return "\n".join([fp, repr(sorted(options.items())), step_sources_digest()])
 
 
 def compiled_step(model: PAM, flags: tuple[str, ...] = ("-O2",), **options) -> ca.Function:
     """:func:`pam_step` ``(model, **options)`` as an external Function compiled with ``flags``
     (the same library, hence the same numbers bit for bit), loaded from the cache without
-    building the step when its key (module docstring) was recorded; a model not made by
+    building the step when its key (:func:`step_key`) was recorded; a model not made by
     :func:`panto_casadi.models.pam.build` is always built.
 
     Raises CompilerMissing if there is no C compiler, SolverError if the compilation fails.
     """
-    fp = fingerprint(model)
-    if fp is None:
+    key = step_key(model, **options)
+    if key is None:
         return compile_function(pam_step(model, **options), flags)
-    key = "\n".join([fp, repr(sorted(options.items())), step_sources_digest()])
     return keyed_function(options.get("name", "pam_step"), key,
                           lambda: pam_step(model, **options), flags)

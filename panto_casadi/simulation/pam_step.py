@@ -27,13 +27,24 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..compiled import compiler
+from ..compiled import compile_function, compiler, keyed_function
 from ..config import PAMConfig
 from ..errors import InputError, SolverError
 from ..models.pam import PAM
 from ..models.steady import OperatingPoint
 from . import pam_forces
 from .friction import build_simulator
+
+#: The modules whose source makes the compiled chunk's code: the step's and this module with
+#: what it imports (tests/test_pam_step_cache.py checks it against a fresh interpreter).
+CHUNK_SOURCES = (*pam_forces.STEP_SOURCES, "panto_casadi.models.steady",
+                 "panto_casadi.simulation.pam_step")
+
+#: Time steps per call of the compiled chunk: the time loop runs in C, CHUNK steps a call,
+#: and a horizon is padded to whole chunks (the steps past its end are simulated and dropped).
+#: One mapaccum over 20,000 single steps cost 2.8e8 machine instructions to build (its MX
+#: graph holds a call per step), about a third of simulating them.
+CHUNK = 250
 
 #: Largest accepted convergence residual of a time step [velocity units]; see friction.py.
 RES_TOL = 1e-6
@@ -82,14 +93,51 @@ _SIMULATORS: weakref.WeakKeyDictionary[PAM, dict] = weakref.WeakKeyDictionary()
 
 
 def _simulator(model: PAM, n_steps: int, jit: bool) -> ca.Function:
-    """The model's simulator over n_steps, built (and compiled) once per model."""
+    """The model's simulator over n_steps, built (and compiled) once per model:
+    (q0, v0, phi0, u, h) -> (Q, V, PHI, RES) as :func:`~.friction.build_simulator`'s; with
+    ``jit`` the mapaccum of the compiled chunk (:func:`chunk`), the same steps."""
     sims = _SIMULATORS.setdefault(model, {})
     key = (n_steps, jit)
     if key not in sims:
-        # Compiled: loaded from the cache without the symbolic build on a warm run.
-        step = pam_forces.compiled_step(model) if jit else pam_forces.pam_step(model)
-        sims[key] = build_simulator(step, n_steps)
+        if not jit:
+            sims[key] = build_simulator(pam_forces.pam_step(model), n_steps)
+        else:
+            n_chunks = -(-n_steps // CHUNK)
+            run = chunk(model).mapaccum("pam_chunks", n_chunks, [0, 1, 2], [0, 1, 2])
+            q0, v0, phi0 = (ca.MX.sym(s, 2) for s in ("q0", "v0", "phi0"))
+            u, h = ca.MX.sym("u", len(pam_forces.input_names())), ca.MX.sym("h")
+            out = run(q0, v0, phi0, u, h)[3:]
+            sims[key] = ca.Function("simulate", [q0, v0, phi0, u, h],
+                                    [o[:, :n_steps] for o in out],
+                                    ["q0", "v0", "phi0", "u", "h"], ["Q", "V", "PHI", "RES"])
     return sims[key]
+
+
+def chunk(model: PAM) -> ca.Function:
+    """CHUNK steps of :func:`~.pam_forces.pam_step` ``(model)`` with u and h held, compiled:
+    (q, v, phi, u, h) -> (q_end, v_end, phi_end, Q, V, PHI, RES) (Q, V, PHI, RES: the states
+    after each step, n x CHUNK). Loaded from the cache without the symbolic build on a warm
+    run, by the step's key (:func:`~.pam_forces.step_key`), CHUNK and the source of
+    :data:`CHUNK_SOURCES`; any other model is built and compiled (found by its code's hash).
+    """
+    name = f"pam_chunk{CHUNK}"
+
+    def build() -> ca.Function:
+        step = pam_forces.pam_step(model)
+        acc = step.mapaccum("acc", CHUNK, 3)
+        q, v, phi = (ca.MX.sym(s, 2) for s in ("q", "v", "phi"))
+        u, h = ca.MX.sym("u", step.size1_in(3)), ca.MX.sym("h")
+        Q, V, PHI, RES = acc(q, v, phi, ca.repmat(u, 1, CHUNK), ca.repmat(h, 1, CHUNK))
+        return ca.Function(name, [q, v, phi, u, h],
+                           [Q[:, -1], V[:, -1], PHI[:, -1], Q, V, PHI, RES],
+                           ["q", "v", "phi", "u", "h"],
+                           ["q_end", "v_end", "phi_end", "Q", "V", "PHI", "RES"])
+
+    key = pam_forces.step_key(model)
+    if key is None:
+        return compile_function(build())
+    key += f"\nchunk {CHUNK}\n{pam_forces.modules_digest(CHUNK_SOURCES)}"
+    return keyed_function(name, key, build)
 
 
 def _height(model: PAM) -> ca.Function:
