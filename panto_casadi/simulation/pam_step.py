@@ -10,7 +10,8 @@ friction as relaxed complementarity driven to sigma_min (see :mod:`panto_casadi.
 Implicit midpoint adds no numerical damping, which matters here: the coupled panhead mode of
 the dsa150 (7.7 Hz) has a physical damping ratio of about 0.0015, and implicit Euler at 1 ms
 would add about omega*h/2 = 0.024, sixteen times more, and bias the identified D_c. The whole
-horizon runs as one CasADi ``mapaccum`` call of the compiled step.
+horizon runs as one CasADi ``mapaccum`` call over compiled chunks of CHUNK steps (:func:`chunk`),
+loaded on a warm run without building the step (:mod:`panto_casadi.simulation.pam_forces`).
 
 The undamped variant (all viscous coefficients and dry-friction levels zero) feeds the first
 identification stage. It is the same compiled simulator with a dissipation factor kappa = 0
