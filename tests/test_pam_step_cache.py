@@ -121,7 +121,7 @@ def test_the_sources_are_every_module_the_builder_imports(module, declared):
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, check=True).stdout.splitlines()
     imported, listed = eval(out[0]), eval(out[1])
-    assert set(imported) <= set(listed), set(imported) - set(listed)
+    assert set(imported) == set(listed), set(imported) ^ set(listed)
 
 
 @pytest.mark.parametrize("n_steps", [1234, 2 * pam_step.CHUNK])

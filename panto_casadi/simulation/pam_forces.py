@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -145,7 +146,13 @@ def sources_digest(paths: tuple[Path, ...]) -> str:
 def modules_digest(modules: tuple[str, ...]) -> str:
     """:func:`sources_digest` of the (imported) ``modules``, taken once per process: their
     source as this process imported it."""
-    return sources_digest(tuple(Path(sys.modules[m].__file__) for m in modules))
+    return sources_digest(tuple(Path(_source_file(m)) for m in modules))
+
+
+def _source_file(module: str) -> str:
+    """The file of ``module``: the one imported, else the one an import would load."""
+    path = getattr(sys.modules.get(module), "__file__", None)
+    return path or importlib.util.find_spec(module).origin
 
 
 def step_sources_digest() -> str:
