@@ -117,7 +117,7 @@ def main(argv=None) -> int:
     if note := check_origin(result_path, cfg, args.result is not None):
         print(note)
     prm = read_chain(result_path, args.config)  # the PRM, or a chain without one; before work
-    controller_guards.check_timing(prm, actuator.delay_s, sensor.period_s)
+    controller_guards.check_timing(prm, actuator.delay_s, sensor.period_s, actuator.lag_s)
     case = (catenary_config.with_spans(catenary_config.load(args.catenary), args.spans)
             if args.catenary is not None else None)
     # Keyed by the pantograph config (and its data) only, like identify: the controller sits

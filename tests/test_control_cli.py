@@ -4,6 +4,7 @@ README's embedding example compiled against the generated controller."""
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -17,6 +18,9 @@ from panto_casadi import config, control, pipeline
 from panto_casadi.catenary.stats import STAT_KEYS
 from panto_casadi.codegen.c_export import STRICT_FLAGS
 from panto_casadi.compiled import compiler
+from panto_casadi.controller import guards
+from panto_casadi.errors import InputError
+from panto_casadi.models.chain import Chain
 from panto_casadi.models.prm import PRMParams
 
 CATENARY = ROOT / "configs" / "catenary_en50318.yaml"
@@ -201,3 +205,27 @@ def test_bad_input_is_one_line(tmp_path, capfd, args, message):
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], err
+
+
+def test_a_lag_beyond_the_prms_slowest_mode_is_refused_before_any_work(tmp_path, capfd):
+    # --lag 1e9 once ended in "internal error, LinAlgError" (exit 3) from the Riccati solver,
+    # with a failure.json in --out; 20 is a 20 ms lag typed in ms (20 s, corner 8 mHz)
+    out = _out_with_result(tmp_path)
+    for lag in ("1e9", "20"):
+        code, _, err = in_process(capfd, control.main, DSA150, "--out", out, "--lag", lag)
+        assert code == 2, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: --lag: "), err
+        assert "slowest mode" in lines[0] and "at most" in lines[0], err
+    assert sorted(p.name for p in out.iterdir()) == ["result.json"]
+
+
+def test_the_lag_limit_is_a_decade_below_the_slowest_mode():
+    prm = PRMParams(**TABLE2.__dict__)
+    f_min = Chain.from_prm(prm).natural_frequencies()[0]
+    # the undamped two-mass PRM's slowest mode is its suspension's, well under 1 Hz
+    assert 0.05 < f_min < 1.0
+    limit = 10 / (2 * math.pi * f_min)
+    guards.check_timing(prm, 0.005, 1e-3, 0.98 * limit)  # a slow actuator is still designed
+    with pytest.raises(InputError, match="--lag: "):
+        guards.check_timing(prm, 0.005, 1e-3, 1.02 * limit)
