@@ -103,6 +103,8 @@ def main(argv=None) -> int:
                                      whole_number(args.seed, "--seed", 0))
     data = config_mod.read_yaml(args.config)
     data["name"] = cfg.name  # the variants keep the pantograph's name, whatever their source
+    # before the pool and the output folder: a design of invalid configs only is bad input
+    design_mod.check_variants(data, design, "--vary" if args.vary else "--spread", cfg)
     out = args.out or default_out(args.config, cfg.name)
     engine = engines.engine_for(args.scheduler, workers)
     try:

@@ -348,6 +348,20 @@ def test_pool_gives_up_a_task_that_kills_every_worker():
 # ----------------------------------------------------------------------------- the command
 
 
+def test_a_design_with_some_valid_variants_passes_the_check(dsa150):
+    # the invalid ones come back as failed rows of the study; only an all-invalid design is
+    # refused
+    data = config_mod.read_yaml(DSA150)
+    mixed = dm.from_options(dsa150, ["pam.bodies.panhead.mass=-1:5:3"], [], None, None, None)
+    dm.check_variants(data, mixed, "--vary", dsa150)
+    bad = dm.from_options(dsa150, ["pam.bodies.panhead.mass=-2:-1:2",
+                                   "pam.geometry.R1=0.9:1.0:2"], [], None, None, None)
+    with pytest.raises(InputError, match=r"^--vary: all 4 variants are invalid configs; "
+                                         r"variant 0 \(pam.bodies.panhead.mass=-2, "
+                                         r"pam.geometry.R1=0.9\): pam.bodies.panhead.mass: "):
+        dm.check_variants(data, bad, "--vary", dsa150)
+
+
 def _run(argv, capsys):
     with pytest.raises(SystemExit) as e:
         run(study.main, argv)
@@ -371,6 +385,10 @@ def _run(argv, capsys):
     (["--vary", "pam.geometry.R1=0.9:1.0:2", "--spread", "pam.geometry.R2=±1%"],
      "--vary, --spread: give one kind"),
     ([], "--vary or --spread: no design given"),
+    # every variant an invalid config: refused before the pool starts or --out is made
+    (["--vary", "pam.bodies.panhead.mass=-1:0:2"],
+     "--vary: all 2 variants are invalid configs; variant 0 (pam.bodies.panhead.mass=-1): "
+     "pam.bodies.panhead.mass: must be > 0"),
     (["--vary", "pam.joints.joint1.dry=0.1:0.2:100", "--vary",
       "pam.joints.joint2.dry=0.1:0.2:101"], "--vary: the grid has 10,100 variants"),
     (["--vary", "pam.geometry.R1=0.9:1.0:2", "--vary", "pam.geometry.R1=1:2:2"],

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import config as config_mod
 from ..config import Config
 from ..errors import InputError
 
@@ -312,6 +313,29 @@ def variant(data: dict, design: Design, i: int, cfg: Config | None = None) -> di
     for k, v in design.values(i).items():
         set_key(d, k, v, cfg)
     return d
+
+
+def check_variants(data: dict, design: Design, option: str, cfg: Config | None = None) -> None:
+    """InputError naming ``option`` when not one variant of ``design`` is a valid config (each
+    variant's Config is built, as its worker would, until one passes: microseconds against a
+    variant's seconds of work), with the first variant's values and reason. A design with
+    some invalid variants runs: they come back as failed rows."""
+    first = None
+    for i in range(len(design)):
+        try:
+            config_mod.from_dict(variant(data, design, i, cfg))
+            return
+        except InputError as e:
+            if first is None:
+                first = (i, e)
+    if first is None:  # an empty design
+        return
+    i, e = first
+    values = ", ".join(f"{k}={v:g}" for k, v in design.values(i).items())
+    n = len(design)
+    every = "the variant is" if n == 1 else f"all {n:,} variants are"
+    raise InputError(f"{option}: {every} invalid configs; variant {i} ({values}): "
+                     f"{str(e).splitlines()[0]}")
 
 
 def fingerprint(data: dict) -> str:
