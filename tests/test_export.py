@@ -12,9 +12,10 @@ import sys
 import casadi as ca
 import numpy as np
 import pytest
-from conftest import DSA150, ROOT
+from conftest import DSA150, ROOT, in_process
 from prm_reference import TABLE2, simulate_step
 
+from panto_casadi import export as export_cli
 from panto_casadi.codegen import c_export as export
 from panto_casadi.codegen.c_export import (
     STRICT_FLAGS,
@@ -390,3 +391,23 @@ def test_cli_exports_from_a_result_json(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "out" / "c" / "prm_params.h").exists()
     assert (tmp_path / "out" / "prm_step.casadi").exists()
+
+
+@pytest.mark.parametrize("step, message", [
+    ("1e9", "--step: 1e+09 s is longer than 2 s"),
+    ("2.5", "--step: 2.5 s is longer than 2 s"),
+    ("0", "--step: must be a finite step > 0 s"),
+])
+def test_cli_refuses_a_step_beyond_the_checked_scheme(tmp_path, capfd, step, message):
+    # 2 s is the longest step test_prm_step_exact checks the scheme at; --step 1e9 once
+    # exported a PRM_H of 1e9 s and exited 0
+    result = tmp_path / "result.json"
+    result.write_text(json.dumps({"status": "ok", "prm": {**dataclasses.asdict(PRM),
+                                                           "F_ext_N": 367.0}}))
+    out = tmp_path / "out"
+    code, _, err = in_process(capfd, export_cli.main, DSA150, "--out", out, "--result", result,
+                              "--step", step)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {message}"), err
+    assert not out.exists()

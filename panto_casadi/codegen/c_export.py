@@ -43,6 +43,13 @@ from ..simulation.prm_step import prm_advance, prm_step, prm_transition
 
 #: Default step of the exported predictor [s]: a 1 kHz controller loop.
 DEFAULT_H = 1e-3
+#: Longest default step the export accepts [s]: the longest at which the exported scheme
+#: (Gauss-Legendre transition and the closed-form Coulomb clip) is checked against the same
+#: scheme in exact rational arithmetic (tests/test_prm_step_exact.py, h up to 2 s: already
+#: 15 periods of the DSA150's 7.8 Hz panhead mode and 0.6 of its 0.3 Hz frame mode). Beyond
+#: it nothing vouches for the numbers, and no controller loop samples that slowly (--step 1e9
+#: was exported without a word).
+MAX_H = 2.0
 
 #: The generated C must also pass this strict set beside compiled.SO_FLAGS (-O2 -fPIC -shared).
 STRICT_FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter")
