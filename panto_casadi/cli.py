@@ -22,7 +22,13 @@ from .errors import SIGNALS_RECEIVED, InputError, OutputError, SolverError, Term
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse with the project's one-line errors: "error: argument --out: ..." and exit 2
-    (the usage is in --help)."""
+    (the usage is in --help), and no abbreviated long options: argparse would take
+    ``--speed 100`` for ``--speeds`` (or, once a second option shares the prefix, refuse
+    what a script ran yesterday), so every option is spelled out."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.exit(2, f"error: {message.splitlines()[0]} (see {self.prog} --help)\n")

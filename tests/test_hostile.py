@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import importlib
 import io
 import json
 import os
@@ -20,7 +21,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from conftest import DSA150, ROOT
+from conftest import DSA150, ROOT, in_process
 
 from panto_casadi import control, export, identify, interaction, outputs, pam, study
 from panto_casadi.cli import run
@@ -724,3 +725,24 @@ def test_numerics_near_the_edge_are_accepted_with_a_warning():
     data["numerics"]["element_length"] = 2.0  # sqrt(16000 / 1.07) / 20 Hz / 2 m = 3.06: near 2
     (note,) = guards.edge_notes(catenary_config.from_dict(data))
     assert note.startswith("warning: numerics.element_length: 3.06 elements per wavelength")
+
+
+@pytest.mark.parametrize("command, argv, abbrev", [
+    ("interaction", [CATENARY, "--speed", "100"], "--speed"),  # taken for --speeds before
+    ("pam", [DSA150, "--und"], "--und"),
+    ("identify", [DSA150, "--no-fig"], "--no-fig"),
+    ("export", [DSA150, "--res", "result.json"], "--res"),
+    ("control", [DSA150, "--cat", str(CATENARY)], "--cat"),
+    ("study", [DSA150, "--var", "pam.geometry.R1=0.9:1.0:2"], "--var"),
+    ("optimize", [DSA150, "--catenary", str(CATENARY), "--speeds", "160", "--bud", "5"],
+     "--bud"),
+    ("sweep", [DSA150, "--heights", "1.0,1.2", "--work", "1"], "--work"),
+])
+def test_an_abbreviated_option_is_refused_not_guessed(command, argv, abbrev, tmp_path, capfd):
+    module = importlib.import_module(f"panto_casadi.{command}")
+    out = tmp_path / "out"
+    code, _, err = in_process(capfd, module.main, *argv, "--out", out)
+    assert code == 2, err
+    line = _check_one_line(err)
+    assert line.startswith(f"error: unrecognized arguments: {abbrev}"), line
+    assert not out.exists()
