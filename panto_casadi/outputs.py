@@ -19,8 +19,8 @@ Bad input (exit 2) writes nothing at all; only solver failures and interruptions
 
 The folder trusts nothing it finds there: a manifest that lists anything but plain relative
 names inside ``DIR`` (``../victim.txt``, an absolute path) is refused before any work, and so
-is a symbolic link anywhere inside ``DIR`` (its files are replaced, never written through a
-link). SIGINT and SIGTERM are deferred while the set is moved into place and honoured right
+is ``DIR`` itself when it is a symbolic link, or a symbolic link anywhere inside ``DIR`` (its
+files are replaced, never written through a link). SIGINT and SIGTERM are deferred while the set is moved into place and honoured right
 after (exit 130/143, the set complete). A full disk is one line naming the file, exit 3, with
 the lock released.
 """
@@ -196,6 +196,10 @@ class RunFolder:
     def open(self) -> None:
         """Check that DIR is a usable folder, take the lock, create the staging folder."""
         out = self.out
+        if out.is_symlink():  # DIR itself: its files would land in the link's target
+            raise InputError(f"--out {out}: is a symbolic link (to {os.readlink(out)}); the "
+                             "output folder is never reached through a link: give the real "
+                             "folder or another --out")
         if out.exists() and not out.is_dir():
             raise InputError(f"--out {out}: is a file, not a folder")
         if out.is_dir():

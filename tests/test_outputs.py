@@ -16,7 +16,7 @@ from conftest import DSA150, ROOT
 from conftest import in_process as _in_process
 from prm_reference import TruePRM, simulate_step
 
-from panto_casadi import export, identify
+from panto_casadi import export, identify, pam
 
 PRM = TruePRM(m_a=11.0, K_c=0.007, D_c=0.9, F_c=1.1, m_b=9.0, K_d=8e-5, D_d=0.6)
 
@@ -132,6 +132,23 @@ def test_unusable_out_is_refused_before_any_work(tmp_path, capfd, make, message)
     code, _, err = _in_process(capfd, identify.main, DSA150, "--out", out)
     assert code == 2 and message in err
     assert len(err.strip().splitlines()) == 1  # no progress: nothing was computed
+
+
+@pytest.mark.parametrize("target", ["real", "gone"])
+def test_out_that_is_a_symbolic_link_is_refused_and_not_followed(tmp_path, capfd, target):
+    # --out a link to a folder once wrote the run into the link's target; a dangling link
+    # would have created its target
+    real = tmp_path / target
+    if target == "real":
+        real.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    code, _, err = _in_process(capfd, pam.main, DSA150, "--out", link)
+    assert code == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: --out {link}: is a symbolic link"), err
+    assert link.is_symlink()
+    assert (sorted(real.iterdir()) == []) if target == "real" else not real.exists()
 
 
 @pytest.mark.parametrize("edit,message", [
