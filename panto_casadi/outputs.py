@@ -21,8 +21,8 @@ The folder trusts nothing it finds there: a manifest that lists anything but pla
 names inside ``DIR`` (``../victim.txt``, an absolute path) is refused before any work, and so
 is ``DIR`` itself when it is a symbolic link, or a symbolic link anywhere inside ``DIR`` (its
 files are replaced, never written through a link). SIGINT and SIGTERM are deferred while the
-set is moved into place and honoured right after (exit 130/143, the set complete). A full disk is one line naming the file, exit 3, with
-the lock released.
+set is moved into place and honoured right after (exit 130/143, the set complete). A full
+disk is one line naming the file, exit 3, with the lock released.
 """
 
 from __future__ import annotations
