@@ -188,7 +188,9 @@ def cached_library(source: str, name: str, flags: tuple[str, ...] = ("-O2",)) ->
     if not verified(lib):  # missing, planted or damaged: compiled (again), never loaded as is
         # shared_library renames atomically: runs never load a partial one
         with tempfile.TemporaryDirectory(dir=cache) as tmp:
-            c_file = Path(tmp) / f"{name}.c"
+            # absolute: a source that includes itself (the interaction loop's per-build
+            # passes) finds itself through __FILE__, which a relative cache would break
+            c_file = Path(tmp).absolute() / f"{name}.c"
             c_file.write_text(source)
             shared_library([c_file], lib, flags=(*flags, "-fPIC", "-shared"))
         record_digest(lib)

@@ -762,3 +762,21 @@ def test_an_abbreviated_option_is_refused_not_guessed(command, argv, abbrev, tmp
     line = _check_one_line(err)
     assert line.startswith(f"error: unrecognized arguments: {abbrev}"), line
     assert not out.exists()
+
+
+def test_a_relative_cache_compiles_a_source_that_includes_itself(tmp_path, monkeypatch):
+    # The interaction loop's per-build passes include their own file through __FILE__: the
+    # cache compiles from an absolute path, so a relative PANTO_CASADI_CACHE still builds it.
+    import ctypes
+
+    from panto_casadi import compiled
+
+    if compiled.compiler() is None:
+        pytest.skip("no C compiler")
+    src = ('#ifndef PASS\n#define PASS\n#include __FILE__\n'
+           'int probe_self(void) { return twice(21); }\n'
+           '#else\nstatic int twice(int x) { return 2 * x; }\n#endif\n')
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PANTO_CASADI_CACHE", "rel_cache")
+    lib = compiled.cached_library(src, "self_include_probe")
+    assert ctypes.CDLL(str(lib)).probe_self() == 42

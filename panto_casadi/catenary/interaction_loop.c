@@ -72,8 +72,9 @@
 #include <xmmintrin.h>
 #define HAVE_MXCSR 1
 #endif
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
-    && !defined(CAT_ONE_BUILD)
+/* GCC 11 is the first to know the x86-64-v3/v4 levels its per-build pragmas name */
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 11 && defined(__x86_64__) \
+    && defined(__linux__) && !defined(CAT_ONE_BUILD)
 #define CLONES 1                  /* the kernels per instruction set, chosen at run time */
 #else
 #define CLONES 0
@@ -599,7 +600,7 @@ int cat_run(Loop *L, cint k_begin, cint k_end)
     double *u0 = L->u;               /* the step builds the new displacement in place */
     double *pad = calloc(3 * (size_t)(NP + 2 * bs), sizeof(double));
     double *vec = malloc(sizeof(double) * ((size_t)nd * (6 + 3 * P) + (size_t)P * (2 * P + 5)));
-    double *Mx = malloc(sizeof(double) * (size_t)nd * nd);
+    double *Mx = malloc(sizeof(double) * ((size_t)nd * nd + 1));   /* + 1: no malloc(0) */
     cint *Snew = malloc(sizeof(cint) * (nd + 1));
     Call *calls = calloc((size_t)P, sizeof(Call));
     double *p = pad + bs, *q = p + NP + 2 * bs, *wr = q + NP + 2 * bs;

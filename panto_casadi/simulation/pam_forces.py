@@ -182,3 +182,9 @@ def compiled_step(model: PAM, flags: tuple[str, ...] = ("-O2",), **options) -> c
         return compile_function(pam_step(model, **options), flags)
     return keyed_function(options.get("name", "pam_step"), key,
                           lambda: pam_step(model, **options), flags)
+
+
+# The digest of the sources as they stand when this process imports them: a file edited (or
+# checked out) later in a long-lived process must not name a library built from the code this
+# process runs. Reading the few files costs well under a millisecond.
+step_sources_digest()

@@ -226,3 +226,7 @@ def _response(model: PAM, op: OperatingPoint, delta_Fy: float, sample: float, su
                         alpha1_dot=V[0], y_dot=V[1],
                         delta_Fy=delta_Fy, F_y0=op.contact_force, undamped=undamped,
                         wall_s=wall, max_res=max_res)
+
+
+# Taken at import, as the step's (pam_forces): the chunk's key names the code this process runs.
+pam_forces.modules_digest(CHUNK_SOURCES)
