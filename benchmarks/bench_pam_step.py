@@ -24,6 +24,7 @@ from pathlib import Path
 import casadi as ca
 
 from panto_casadi import config, pipeline
+from panto_casadi.simulation import pam_step as pam_step_mod
 from panto_casadi.simulation.friction import build_simulator
 from panto_casadi.simulation.pam_forces import pam_step
 
@@ -104,7 +105,11 @@ def main() -> None:
         t_cached = time.perf_counter() - t0
     # the interior-point iteration alone (issue #11's step), interleaved with the default one
     sim_ip = build_simulator(pam_step(model, predictor=False), n, jit=True)
-    walls, cpus, cpus_ip = [], [], []
+    # what the commands run: the compiled 250-step chunks from the keyed cache
+    t0 = time.perf_counter()
+    sim_run = pam_step_mod._simulator(model, n, True)
+    t_run_build = time.perf_counter() - t0
+    walls, cpus, cpus_ip, walls_run, cpus_run = [], [], [], [], []
     for _ in range(args.runs):
         t0, c0 = time.perf_counter(), time.process_time()
         sim(*args_sim)
@@ -113,6 +118,10 @@ def main() -> None:
         c0 = time.process_time()
         sim_ip(*args_sim)
         cpus_ip.append(time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
+        sim_run(*args_sim)
+        walls_run.append(time.perf_counter() - t0)
+        cpus_run.append(time.process_time() - c0)
     med = statistics.median(walls)
     with open("/proc/loadavg") as f:
         load = " ".join(f.read().split()[:3])
@@ -124,6 +133,11 @@ def main() -> None:
           f"(min {min(walls):.3f}, max {max(walls):.3f}); {1e6 * med / n:.1f} us/step; "
           f"CPU {statistics.median(cpus):.3f} s (min {min(cpus):.3f}); load average {load}; "
           f"target <= 0.2 s: {'met' if med <= 0.2 else 'NOT met'}")
+    med_run = statistics.median(walls_run)
+    print(f"  as the commands run it    {med_run:8.3f} s median (compiled 250-step chunks from "
+          f"the keyed cache, ready in {t_run_build:.3f} s); CPU "
+          f"{statistics.median(cpus_run):.3f} s; target <= 0.2 s: "
+          f"{'met' if med_run <= 0.2 else 'NOT met'}")
     print(f"  interior point every step  CPU {statistics.median(cpus_ip):.3f} s median "
           f"(min {min(cpus_ip):.3f}): the step without the stick/slip pattern predictor")
     ir = instructions_per_step(pam_step(model), args_sim[0], args_sim[3][0], cfg.step.sample)
