@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     options = driver.OptimizerOptions(budget=whole_number(args.budget, "--budget", 1))
     options.validate()
     cfg = config_mod.load(args.config)
-    pipeline.check_variants(cfg, "the optimizer changes the articulated model")
+    pipeline.check_study_config(cfg, "the optimizer changes the articulated model")
     variables = [driver.parse_variable(cfg, t) for t in args.vary]
     driver.check_variables(variables)
     case = catenary_config.with_spans(catenary_config.load(args.catenary), args.spans)

@@ -128,7 +128,7 @@ def check_step_size(cfg: Config) -> None:
                          "1 ms sample resolves the pantograph's modes")
 
 
-def check_variants(cfg: Config, what: str) -> None:
+def check_study_config(cfg: Config, what: str) -> None:
     """Refuse a config whose variants a study or the optimizer (``what``) cannot build: no PAM,
     an over-long step test, or a fit other than the time domain's, which is what both
     identify every variant with."""

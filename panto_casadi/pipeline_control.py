@@ -49,11 +49,6 @@ from .models.steady import PAMSetup
 
 Log = Callable[[str], None]
 
-#: The PRM parameters varied by +-20 % in the robustness check (F_c is left out: the check is
-#: on the friction-free linear loop); a chain's are all its masses, springs and dampers.
-ROBUST_NAMES = mdl.PRM_ROBUST
-
-
 def _quiet(_msg: str) -> None:
     pass
 

@@ -97,7 +97,7 @@ def main(argv=None) -> int:
             raise InputError(f"--scheduler: needs dask.distributed, which is not installed; "
                              f"{engines.INSTALL_HINT}")
     cfg = config_mod.load(args.config)
-    pipeline.check_variants(cfg, "a study simulates the PAM of each variant")
+    pipeline.check_study_config(cfg, "a study simulates the PAM of each variant")
     design = design_mod.from_options(cfg, args.vary, args.spread,
                                      whole_number(args.samples, "--samples", 1), args.sampling,
                                      whole_number(args.seed, "--seed", 0))

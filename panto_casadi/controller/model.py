@@ -79,15 +79,6 @@ def without_friction(model: Model) -> Model:
             else model.replace(F_c=0.0))
 
 
-def head_mass(model: Model) -> float:
-    return float(model.m[0] if is_chain(model) else model.m_b)
-
-
-def head_stiffness(model: Model) -> float:
-    """Stiffness of the panhead's suspension [N/m] (1 / K_d of the PRM)."""
-    return float(model.k[0] if is_chain(model) else 1.0 / model.K_d)
-
-
 def with_head_mass(model: Model, dm: float) -> Model:
     """The model with ``dm`` [kg] added to the panhead (a wire mass moving with it)."""
     if is_chain(model):
