@@ -8,13 +8,12 @@ if __name__ == "__main__":  # python -m: the signal handlers first, then the hea
 
     launch("export")  # imports this module as panto_casadi.export, runs it and exits
 
-import math
 from pathlib import Path
 
 from . import config as config_mod
 from . import outputs, pipeline
 from .cli import Progress, default_out, entry_point, parser
-from .codegen.c_export import DEFAULT_H, MAX_H
+from .codegen.c_export import DEFAULT_H, MAX_H, check_step
 from .errors import InputError
 from .models.chain import Chain
 from .results import check_origin, read_chain
@@ -51,11 +50,7 @@ def main(argv=None) -> int:
                    help="also write DIR/fmu/prm.fmu and, for a config with 'pam', DIR/fmu/pam.fmu "
                         "(FMI 2.0, internal step at most --step; needs FMPy's FMI 2.0 headers)")
     args = p.parse_args(argv)
-    if not (args.step > 0 and math.isfinite(args.step)):
-        raise InputError(f"--step: must be a finite step > 0 s, got {args.step}")
-    if args.step > MAX_H:
-        raise InputError(f"--step: {args.step:g} s is longer than {MAX_H:g} s, the longest step "
-                         "the exported scheme is checked at (a step in ms instead of s?)")
+    check_step(args.step)
     log = Progress(args.quiet)
     cfg = config_mod.load(args.config)
     out = args.out or default_out(args.config, cfg.name)

@@ -411,3 +411,14 @@ def test_cli_refuses_a_step_beyond_the_checked_scheme(tmp_path, capfd, step, mes
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {message}"), err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("h", [1e9, 2.5, 0.0, float("nan")])
+def test_the_library_export_refuses_a_step_the_scheme_is_not_checked_at(tmp_path, h):
+    # codegen.export called as a library holds the --step bound too, before writing anything
+    from panto_casadi import codegen
+    from panto_casadi.errors import InputError
+
+    with pytest.raises(InputError, match=r"^h: "):
+        codegen.export(None, PRM, tmp_path / "x", h=h)
+    assert not (tmp_path / "x").exists()

@@ -36,6 +36,7 @@ def export(setup: PAMSetup | None, model: PRMParams | Chain, out: Path, *, fmu: 
     A missing C compiler leaves the libraries out (said in ``notes``); the C sources are the
     product here, a compiler can be brought to them.
     """
+    c_export.check_step(h, "h")
     if isinstance(model, Chain):
         if fmu:
             raise InputError(f"--fmu: a {model.n}-mass chain; the FMUs are built for the "

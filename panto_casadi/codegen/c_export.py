@@ -25,6 +25,7 @@ file system.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -35,6 +36,7 @@ import casadi as ca
 from .. import G, fileio
 from ..compiled import compiler as find_compiler
 from ..compiled import shared_library
+from ..errors import InputError
 from ..models.pam import PAM
 from ..models.prm import PARAM_NAMES, PRMParams, prm_linear, prm_ode
 from ..models.steady import PAMSetup
@@ -50,6 +52,16 @@ DEFAULT_H = 1e-3
 #: it nothing vouches for the numbers, and no controller loop samples that slowly (--step 1e9
 #: was exported without a word).
 MAX_H = 2.0
+
+
+def check_step(h: float, key: str = "--step") -> None:
+    """Refuse a step ``h`` [s] that is not finite and > 0, or longer than MAX_H (InputError
+    naming ``key``)."""
+    if not (h > 0 and math.isfinite(h)):
+        raise InputError(f"{key}: must be a finite step > 0 s, got {h}")
+    if h > MAX_H:
+        raise InputError(f"{key}: {h:g} s is longer than {MAX_H:g} s, the longest step the "
+                         "exported scheme is checked at (a step in ms instead of s?)")
 
 #: The generated C must also pass this strict set beside compiled.SO_FLAGS (-O2 -fPIC -shared).
 STRICT_FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wno-unused-parameter")
