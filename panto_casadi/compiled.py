@@ -25,8 +25,9 @@ is compiled again, never loaded.
 A generated Function's library is found by the hash of its C code, so finding it costs the
 symbolic build and the code generation that produce that code (the PAM's step: ~0.07 s of CPU
 on every run). :func:`keyed_function` skips both on a warm run: it also records, under a hash
-of everything the code is made from (the caller's inputs key, the compiler, its flags and the
-CasADi version), which library that code went into (``<name>_inputs_<hash>.txt``, one line,
+of everything the code is made from (the caller's inputs key, the compiler with its version
+line, the machine's architecture, the flags and the CasADi version), which library that code
+went into (``<name>_inputs_<hash>.txt``, one line,
 the library's file name), and loads that library, still only if :func:`verified`, without
 building the Function. Any change of the inputs gives another key: the Function is built and
 its code looked up (and compiled if new) as before.
@@ -35,8 +36,10 @@ its code looked up (and compiled if new) as before.
 from __future__ import annotations
 
 import atexit
+import functools
 import hashlib
 import os
+import platform
 import re
 import shutil
 import stat
@@ -57,6 +60,20 @@ SO_FLAGS = ("-O2", "-fPIC", "-shared")
 def compiler() -> str | None:
     """The system C compiler, or None."""
     return shutil.which("gcc") or shutil.which("cc")
+
+
+@functools.cache
+def toolchain(cc: str) -> str:
+    """What of the compiler ``cc`` and the machine a cached library's key holds besides the
+    compiler's path: its version line and the machine's architecture, so that a compiler
+    upgraded in place or a cache shared between an x86-64 and an aarch64 machine compiles
+    anew instead of reusing a library of the other."""
+    try:
+        version = subprocess.run([cc, "--version"], capture_output=True, text=True,
+                                 timeout=30).stdout.splitlines()[:1]
+    except (OSError, subprocess.SubprocessError):
+        version = []
+    return "\n".join([cc, *version, platform.machine()])
 
 
 def require_compiler(what: str) -> str:
@@ -175,14 +192,15 @@ def record_digest(lib: Path) -> None:
 
 def cached_library(source: str, name: str, flags: tuple[str, ...] = ("-O2",)) -> Path:
     """The shared library of the C ``source``, compiled once by :func:`shared_library` into the
-    trusted cache under ``name`` and the hash of source, compiler, flags and the CasADi version,
-    and loaded later only if :func:`verified` (the compiled interaction loop, every generated
-    time step).
+    trusted cache under ``name`` and the hash of source, compiler (:func:`toolchain`), flags
+    and CasADi version, and loaded later only if :func:`verified` (the compiled interaction
+    loop, every generated time step).
 
     Raises CompilerMissing if there is no C compiler, SolverError if the compilation fails.
     """
     cc = require_compiler(f"compiling {name}")
-    key = hashlib.sha256("\n".join([source, cc, *flags, ca.__version__]).encode()).hexdigest()
+    key = hashlib.sha256("\n".join([source, toolchain(cc), *flags, ca.__version__]).encode()
+                         ).hexdigest()
     cache = trusted_cache()
     lib = cache / f"{name}_{key[:24]}.so"
     if not verified(lib):  # missing, planted or damaged: compiled (again), never loaded as is
@@ -241,7 +259,8 @@ def keyed_function(name: str, inputs_key: str, build: Callable[[], ca.Function],
     Raises CompilerMissing if there is no C compiler, SolverError if the compilation fails.
     """
     cc = require_compiler(f"compiling {name}")
-    key = hashlib.sha256("\n".join([name, inputs_key, cc, *flags, ca.__version__]).encode())
+    key = hashlib.sha256("\n".join([name, inputs_key, toolchain(cc), *flags,
+                                    ca.__version__]).encode())
     index = trusted_cache() / f"{name}_inputs_{key.hexdigest()[:24]}.txt"
     lib = _indexed(index, name)
     if lib is None:

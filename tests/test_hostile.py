@@ -780,3 +780,28 @@ def test_a_relative_cache_compiles_a_source_that_includes_itself(tmp_path, monke
     monkeypatch.setenv("PANTO_CASADI_CACHE", "rel_cache")
     lib = compiled.cached_library(src, "self_include_probe")
     assert ctypes.CDLL(str(lib)).probe_self() == 42
+
+
+def test_the_cache_key_holds_the_compilers_version_and_the_machine(monkeypatch):
+    # a compiler upgraded in place (same path, another version) must not reuse a library
+    import subprocess as sp
+
+    from panto_casadi import compiled
+
+    cc = compiled.compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    here = compiled.toolchain(cc)
+    assert here.splitlines()[0] == cc and len(here.splitlines()) == 3
+    compiled.toolchain.cache_clear()
+    real = sp.run
+
+    def other_version(args, **kw):
+        out = real(args, **kw)
+        return sp.CompletedProcess(args, 0, stdout="gcc (Other) 99.1.0\n" + out.stdout, stderr="")
+
+    monkeypatch.setattr(compiled.subprocess, "run", other_version)
+    try:
+        assert compiled.toolchain(cc) != here
+    finally:
+        compiled.toolchain.cache_clear()
