@@ -166,8 +166,10 @@ def _blocks(band: np.ndarray, kb: int, bs: int):
 
 
 def _is_rayleigh(M, C, K, alpha: float, beta: float) -> bool:
-    """C = alpha M + beta K to round-off, and M exactly symmetric (the C loop then needs M's
-    upper diagonals only)."""
+    """C = alpha M + beta K to round-off, and M exactly symmetric: the loop's history product
+    is then M's alone, on p + c1 q (:func:`_history_blocks`), and its update u0 += gamma q
+    (the symmetry test is kept from the loop before the blocked solve: the path it selects
+    is unchanged)."""
     R = C - (alpha * M + beta * K)
     scale = abs(C).max()
     return bool(scale > 0 and (abs(R).max() <= 1e-12 * scale) and (M != M.T).nnz == 0)

@@ -214,12 +214,13 @@ def identify(damped: Reference, fixed: dict[str, float], undamped: Reference | N
                                 lbg=nlp1.lbg, ubg=nlp1.ubg)
         stage1.update(iterations=run.iterations - n_before,
                       source="undamped fit" if undamped is not None else "guess + damped fit")
-        if status not in _IPOPT_OK and _stalled_at_optimum(nlp1.cold.stats()):
-            # Stage 1 only starts stage 2, which is converged to tol on its own: an iterate
-            # on the dynamics whose gradient is down to the objective's rounding is kept.
+        # Stage 1 only starts stage 2, which is converged to tol on its own: an iterate on
+        # the dynamics whose gradient is down to the objective's rounding is kept (with its
+        # real status in the note and the solver's steps).
+        kept = status not in _IPOPT_OK and _stalled_at_optimum(nlp1.cold.stats())
+        if kept:
             stage1["note"] = f"IPOPT stopped with {status} at the optimum's rounding level"
-            status = "Solved_To_Acceptable_Level"
-        if status not in _IPOPT_OK:
+        if status not in _IPOPT_OK and not kept:
             stage1["wall_s"] = time.perf_counter() - t1
             return failed(f"stage 1: IPOPT returned {status}", stage1)
         found = nlp1.parameters(sol["x"])
