@@ -83,6 +83,10 @@ def _parser():
     p.add_argument("--law", choices=LAWS, default="lqr",
                    help="control law: lqr (LQR behind the speed gate, default) or harmonic "
                         "(an internal model of the span-periodic disturbance)")
+    p.add_argument("--span-harmonics", type=int, default=0, metavar="N",
+                   help="with --law lqr: LMS cancellers at the lowest N span harmonics n v/L "
+                        "on top of the LQR (default 0: none; an option, not robust on every "
+                        "plant, see the README)")
     a, s = ActuatorOptions(), SensorOptions()
     for name, default, unit, what in (
             ("lag", a.lag_s, "s", "actuator first-order lag"),
@@ -105,8 +109,10 @@ def main(argv=None) -> int:
                                rate_limit_N_per_s=args.rate_limit)
     sensor = SensorOptions(period_s=args.period, noise_y1_m=args.noise_y1,
                            noise_force_N=args.noise_force)
+    options = DesignOptions(law=args.law, lqr_span_harmonics=args.span_harmonics)
     actuator.validate()
     sensor.validate()
+    options.validate()
     if args.speed is not None and args.catenary is None:
         raise InputError("--speed: needs --catenary (the closed loop runs on a catenary case)")
     speeds = (parse_values(args.speed or DEFAULT_SPEEDS, "--speed", "speeds", "km/h", "160")
@@ -127,7 +133,7 @@ def main(argv=None) -> int:
         res = pipeline_control.run_control(
             cfg, prm, stage, actuator, sensor, case=case, speeds=speeds,
             reference_speed=args.reference_speed, seed=args.seed,
-            catenary_path=args.catenary, options=DesignOptions(law=args.law), log=log,
+            catenary_path=args.catenary, options=options, log=log,
             tick=check_interrupt, static_force=args.static_force)
         runfiles.export_control(cfg, res, stage, log)  # the PRMs, as identify --export
         if res.runs:

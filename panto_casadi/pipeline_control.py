@@ -113,7 +113,8 @@ def design_json(g: ControllerDesign, stab: dict) -> dict:
     model = {"prm": g.prm.__dict__} if g.chain is None else {"chain": mdl.as_json(g.chain)}
     return {**model, "F_ref_N": g.F_ref, "F_ext0_N": g.F_ext0,
             "period_s": g.Ts, "delay_samples": g.delay_steps,
-            "contact_stiffness_N_per_m": g.k0, "law": g.options.law,
+            "contact_stiffness_N_per_m": g.k0, "wire_damping_Ns_per_m": g.c_w,
+            "law": g.options.law,
             "speed_gate_span_hz": g.options.on_span_hz, "kalman_gain": list(map(float, g.L)),
             "lqr_gain": list(map(float, g.K)),
             "actuator": dataclasses.asdict(g.actuator), "sensor": dataclasses.asdict(g.sensor),
@@ -306,21 +307,24 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
         raise InputError(f"{cfg.source}: neither a 'pam' nor a 'measurement' section: no "
                          "static contact force to design the controller for (give "
                          "--static-force or a --catenary case)")
-    model = k_mean = k_range = catenary = None
+    model = k_mean = k_range = catenary = c_wire = None
     if case is not None:
         model = build_model(case.catenary, case.numerics.element_length)
         k_mean, k_lo, k_hi = contact_stiffness(case, model)
         k_range = (k_lo, k_hi)
+        c_wire = wire_impedance(case)
         log(f"catenary {case.name}: static contact stiffness {k_lo:.0f} .. {k_hi:.0f} N/m, "
-            f"mean {k_mean:.0f} N/m (design)")
+            f"mean {k_mean:.0f} N/m, contact-wire impedance {c_wire:.0f} N s/m (design)")
         catenary = {"case": str(catenary_path or case.source),
                     "sha256": hashlib.sha256(
                         Path(catenary_path or case.source).read_bytes()).hexdigest(),
                     "n_spans": case.catenary.n_spans,
                     "element_length_m": case.numerics.element_length,
                     "time_step_s": case.numerics.time_step,
-                    "contact_stiffness_N_per_m": {"mean": k_mean, "min": k_lo, "max": k_hi}}
-    g = design(prm, F0, actuator, sensor, options, contact_stiffness=k_mean)
+                    "contact_stiffness_N_per_m": {"mean": k_mean, "min": k_lo, "max": k_hi},
+                    "wire_impedance_Ns_per_m": c_wire}
+    g = design(prm, F0, actuator, sensor, options, contact_stiffness=k_mean,
+               wire_damping=c_wire)
     if k_range is None:
         k_range = (g.k0 / 1.5, g.k0 * 1.8)
     stab = stability_summary(g, k_range)
@@ -370,7 +374,8 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
         for act in (actuator, panhead):
             opt_a = (options if act.location == "frame"
                      else panhead_design(options, wire_impedance(case)))
-            g_a = design(ref, F_ref, act, sensor, opt_a, contact_stiffness=k_mean)
+            g_a = design(ref, F_ref, act, sensor, opt_a, contact_stiffness=k_mean,
+                         wire_damping=c_wire)
             stab_a = stability_summary(g_a, k_range)
             sub = build_dir / ("reference" if act.location == "frame" else "reference_panhead")
             lib_a = sub / c_code.LIBRARY

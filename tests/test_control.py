@@ -413,6 +413,35 @@ def test_the_integral_sums_every_force_error_but_stops_at_the_force_limit():
     assert z[4999] == z[-1] < g.Ts * 50.0 * 5000
 
 
+def _disturbed_amplitudes(g, p, freqs_hz, line=(1e3, 1.0, 0.0), n=20000):
+    """{active: amplitudes at ``freqs_hz``} of the contact force's deviation in the
+    hand-written, matrix-exponential simulation of ``p`` on the spring K0 with a sum of
+    10 N sinusoids at ``freqs_hz`` as the contact-force disturbance (pushing the panhead down
+    and added to F), without and with the controller; fitted over the last 5000 samples."""
+    A, B = _hand_plant(p, K0, g.actuator.lag_s)
+    Bd = np.zeros(5)
+    Bd[3] = -1 / p.m_b
+    M = expm(np.block([[A, B[:, None], Bd[:, None]], [np.zeros((2, 7))]]) * g.Ts)
+    Phi, gam, gam_d = M[:5, :5], M[:5, 5], M[:5, 6]
+    t = np.arange(n)[-5000:] * g.Ts
+    basis = np.column_stack([f(2 * np.pi * fr * t) for fr in freqs_hz for f in (np.sin, np.cos)])
+    amp = {}
+    for active in (False, True):
+        py = PyController(g)
+        py.set_line(*line)
+        x, buf, out = np.zeros(5), [0.0] * g.delay_steps, []
+        for k in range(n):
+            w = sum(10.0 * math.sin(2 * math.pi * fr * k * g.Ts) for fr in freqs_hz)
+            F = F0 + K0 * x[1] + w
+            out.append(F - F0)
+            u = py.step((x[0], F)) if active else 0.0
+            buf.insert(0, u)
+            x = Phi @ x + gam * buf.pop() + gam_d * w
+        coef, *_ = np.linalg.lstsq(basis, np.array(out[-5000:]), rcond=None)
+        amp[active] = np.hypot(coef[0::2], coef[1::2])
+    return amp
+
+
 def test_the_sensitivity_is_the_ratio_of_an_independent_simulation():
     """|S| at 2 Hz from :func:`stability.sensitivity` against the amplitude ratio of the
     closed and the open loop in the hand-written, matrix-exponential simulation with a
@@ -421,31 +450,34 @@ def test_the_sensitivity_is_the_ratio_of_an_independent_simulation():
     amplitudes are fitted."""
     p = PRM.replace(F_c=0.0, D_c=10.0, D_d=10.0)
     g = design(p, F0, contact_stiffness=K0)
-    f_hz, n = 2.0, 20000
-    A, B = _hand_plant(p, K0, g.actuator.lag_s)
-    Bd = np.zeros(5)
-    Bd[3] = -1 / p.m_b
-    M = expm(np.block([[A, B[:, None], Bd[:, None]], [np.zeros((2, 7))]]) * g.Ts)
-    Phi, gam, gam_d = M[:5, :5], M[:5, 5], M[:5, 6]
-    amp = {}
-    for active in (False, True):
-        py = PyController(g)
-        py.set_line(1e3, 1.0, 0.0)
-        x, buf, out = np.zeros(5), [0.0] * g.delay_steps, []
-        for k in range(n):
-            w = 10.0 * math.sin(2 * math.pi * f_hz * k * g.Ts)
-            F = F0 + K0 * x[1] + w
-            out.append(F - F0)
-            u = py.step((x[0], F)) if active else 0.0
-            buf.insert(0, u)
-            x = Phi @ x + gam * buf.pop() + gam_d * w
-        t = np.arange(n)[-5000:] * g.Ts
-        basis = np.column_stack([np.sin(2 * np.pi * f_hz * t), np.cos(2 * np.pi * f_hz * t)])
-        coef, *_ = np.linalg.lstsq(basis, np.array(out[-5000:]), rcond=None)
-        amp[active] = np.hypot(*coef)
+    f_hz = 2.0
+    amp = _disturbed_amplitudes(g, p, [f_hz])
     assert stability.spectral_radius(g) < 1.0
     S = stability.sensitivity(g, [f_hz])[0]
-    assert amp[True] / amp[False] == pytest.approx(S, rel=0.02)
+    assert amp[True][0] / amp[False][0] == pytest.approx(S, rel=0.02)
+
+
+def test_the_lqr_laws_span_canceller_removes_its_harmonic_in_an_independent_simulation():
+    """``lqr_span_harmonics = 1``: a phasor at the span-passing frequency v / L on top of the
+    LQR. In the hand-written simulation with a disturbance at v / L and at 2 v / L the
+    contact force keeps nothing at v / L (the internal-model principle: the sensitivity is
+    zero at a resonator's frequency in any stable loop), and at 2 v / L what the loop's |S|
+    says; the LQR alone keeps most of it at v / L."""
+    p = PRM.replace(F_c=0.0, D_c=10.0, D_d=10.0)
+    v, span = 42.0, 60.0
+    f1 = v / span
+    line = (v, span, 0.0)
+    g0 = design(p, F0, contact_stiffness=K0)
+    g = design(p, F0, options=DesignOptions(lqr_span_harmonics=1), contact_stiffness=K0)
+    assert g.n_harmonics == 1 and g0.n_harmonics == 0
+    S = stability.sensitivity(g, [f1, 2 * f1], line=line)
+    assert S[0] < 1e-6 and S[1] > 0.1
+    amp = _disturbed_amplitudes(g, p, [f1, 2 * f1], line=line, n=30000)
+    ratio = amp[True] / amp[False]
+    assert ratio[0] < 0.02, ratio
+    assert ratio[1] == pytest.approx(S[1], rel=0.05)
+    amp0 = _disturbed_amplitudes(g0, p, [f1], line=line)
+    assert amp0[True][0] / amp0[False][0] > 0.3
 
 
 @needs_cc
@@ -462,6 +494,25 @@ def test_the_harmonic_law_in_c_is_the_function_python_evaluates(tmp_path):
     on = line[3::4] ** 2 + line[4::4] ** 2 > 0
     assert line[0] == 1.0 and 0 < on.sum() < 24
     assert math.atan2(line[2], line[1]) == pytest.approx(2 * math.pi * 160 / 3.6 / 60 * 1e-3)
+    t = np.arange(4000) * 1e-3
+    meas = np.column_stack([1e-3 * np.sin(4.6 * t),
+                            F0 + 20 * np.sin(2 * np.pi * 160 / 3.6 / 60 * t)])
+    u_c = np.array([c.step(m) for m in meas])
+    u_py = np.array([py.step(m) for m in meas])
+    assert np.max(np.abs(u_c - u_py)) <= 1e-12 * max(1.0, np.max(np.abs(u_py)))
+    assert np.max(np.abs(u_py)) > 1.0
+
+
+@needs_cc
+def test_the_lqr_laws_span_cancellers_in_c_are_the_function_python_evaluates(tmp_path):
+    g = design(PRM, F0, options=DesignOptions(lqr_span_harmonics=2), contact_stiffness=K0)
+    c_code.write(g, tmp_path / "c")
+    c = c_code.CController(c_code.compile_library(tmp_path / "c", tmp_path / "s.so"))
+    py = PyController(g)
+    for ctl in (c, py):
+        ctl.set_line(160 / 3.6, 60.0, 6.25)  # the dropper spacing moves no slot of the LQR's
+    assert math.atan2(py.line[6], py.line[5]) == pytest.approx(
+        2 * math.pi * 2 * 160 / 3.6 / 60 * 1e-3)
     t = np.arange(4000) * 1e-3
     meas = np.column_stack([1e-3 * np.sin(4.6 * t),
                             F0 + 20 * np.sin(2 * np.pi * 160 / 3.6 / 60 * t)])

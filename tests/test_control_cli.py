@@ -92,6 +92,12 @@ def test_command_writes_the_controller_and_the_passive_active_table(closed_loop_
     assert pam["active"]["std_N"] < pam["passive"]["std_N"]
     assert 0 < r["ctrl_step_ns"] < 2000
     assert r["design"]["stability"]["worst_spectral_radius_pm20"] < 1.0
+    # the frame actuator's design model has the contact wire's point impedance 2 sqrt(T rho)
+    wire = yaml.safe_load(CATENARY.read_text())["catenary"]["contact_wire"]
+    c_w = 2.0 * math.sqrt(wire["tension"] * wire["linear_density"])
+    assert r["catenary"]["wire_impedance_Ns_per_m"] == pytest.approx(c_w, rel=1e-12)
+    assert r["design"]["wire_damping_Ns_per_m"] == pytest.approx(c_w, rel=1e-12)
+    assert r["reference_design"]["wire_damping_Ns_per_m"] == pytest.approx(c_w, rel=1e-12)
     manifest = json.loads((out / "manifest.json").read_text())
     assert "control" in manifest["runs"]
 
@@ -142,6 +148,7 @@ def test_without_a_catenary_the_command_designs_and_generates_only(tmp_path):
     assert p.returncode == 0, p.stderr
     r = json.loads((out / "control.json").read_text())
     assert r["runs"] == [] and r["design"]["delay_samples"] == 3
+    assert r["design"]["wire_damping_Ns_per_m"] == 0.0  # no line given: a spring alone
     assert "#define CTRL_DELAY_STEPS 3" in (out / "c" / "controller.h").read_text()
 
 

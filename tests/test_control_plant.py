@@ -164,11 +164,18 @@ def _loop(g, d):
     return so
 
 
-@pytest.fixture(scope="module")
-def loop_library(tmp_path_factory):
-    """The controller designed on Table 2's PRM (mean stiffness 3000 N/m), its C and the loop
-    above in one shared library."""
-    g = design(PRM, F0, contact_stiffness=K_MEAN)
+#: The EN 50318 contact wire's point impedance 2 sqrt(T rho) [N s/m] (20 kN, 1.35 kg/m): what
+#: the command's design model has beside the spring when it is given that catenary.
+C_WIRE = 2.0 * (20000.0 * 1.35) ** 0.5
+
+
+@pytest.fixture(scope="module", params=[0.0, C_WIRE], ids=["spring", "wire-impedance"])
+def loop_library(request, tmp_path_factory):
+    """The controller designed on Table 2's PRM (mean stiffness 3000 N/m; the line a spring
+    alone, or with the contact wire's dashpot as the command designs it for a catenary: the
+    plant here has none), its C and the loop above in one shared library."""
+    g = design(PRM, F0, contact_stiffness=K_MEAN, wire_damping=request.param)
+    assert g.c_w == request.param
     return g, _loop(g, tmp_path_factory.mktemp("plant"))
 
 

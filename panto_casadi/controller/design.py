@@ -136,8 +136,21 @@ class ControllerDesign:
 
     @property
     def n_harmonics(self) -> int:
-        """Canceller slots of the harmonic law (0 for the LQR)."""
-        return self.options.n_harmonics if self.options.law == "harmonic" else 0
+        """Canceller slots: the harmonic law's, or the LQR law's span-harmonic cancellers
+        (``DesignOptions.lqr_span_harmonics``)."""
+        o = self.options
+        return o.n_harmonics if o.law == "harmonic" else o.lqr_span_harmonics
+
+    @property
+    def n_dropper_harmonics(self) -> int:
+        """Of the slots, those around the dropper passing (the harmonic law's only)."""
+        return self.options.n_dropper_harmonics if self.options.law == "harmonic" else 0
+
+    @property
+    def learns_force(self) -> bool:
+        """The cancellers learn from the force error (an LMS through 1/P; always for the LQR
+        law's cancellers) rather than from the contact-force disturbance."""
+        return self.options.law == "lqr" or self.options.harmonic_error == "force"
 
     @property
     def n_buffer(self) -> int:
@@ -269,11 +282,14 @@ def lqr(A, B, Q, R, S=None) -> np.ndarray:
 
 def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | None = None,
            sensor: SensorOptions | None = None, options: DesignOptions | None = None,
-           contact_stiffness: float | None = None) -> ControllerDesign:
+           contact_stiffness: float | None = None,
+           wire_damping: float | None = None) -> ControllerDesign:
     """The controller of ``prm`` (the PRM, or an identified chain of two or three masses,
     :mod:`.model`) for the static contact force ``F_ref`` [N]. The design model's contact
     stiffness is ``options.contact_stiffness_N_per_m``, else ``contact_stiffness`` (e.g. from
-    the catenary), else DEFAULT_CONTACT_STIFFNESS."""
+    the catenary), else DEFAULT_CONTACT_STIFFNESS; its dashpot is
+    ``options.wire_damping_Ns_per_m``, else ``wire_damping`` (the catenary's contact-wire
+    impedance 2 sqrt(T rho)), else 0 (the line as a spring alone)."""
     actuator, sensor = actuator or ActuatorOptions(), sensor or SensorOptions()
     options = options or DesignOptions()
     for o in (actuator, sensor, options):
@@ -285,7 +301,8 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
     rho_d = math.exp(-Ts / options.frame_force_time_s)
     rho_f = math.exp(-Ts / options.disturbance_time_s)
     beta = math.exp(-2 * math.pi * options.force_filter_hz * Ts)
-    c_w = options.wire_damping_Ns_per_m
+    c_w = (options.wire_damping_Ns_per_m if options.wire_damping_Ns_per_m is not None
+           else wire_damping or 0.0)
     A, B, C = design_model(prm, k0, Ts, D, alpha, c_a, rho_d, rho_f, beta, actuator.location,
                            c_w)
     o = options

@@ -111,8 +111,7 @@ def harmonic_numbers(design: ControllerDesign, span, dropper):
     """The harmonic number n_j of each slot j (symbolic in span and dropper): 1, 2, ... for
     the low slots; with a dropper spacing d > 0 the last ``n_dropper_harmonics`` slots are
     the harmonics around the dropper passing, round(L / d), that the low ones do not cover."""
-    o = design.options
-    K, K_d = design.n_harmonics, o.n_dropper_harmonics
+    K, K_d = design.n_harmonics, design.n_dropper_harmonics
     K_low = K - K_d
     centre = ca.floor(span / ca.fmax(dropper, 1e-9) + 0.5)
     start = ca.fmax(K_low + 1, centre - K_d // 2)
@@ -139,7 +138,7 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
         return ca.Function("ctrl_line", [x], [gate], ["line_in"], ["line"])
     line_in = ca.MX.sym("line_in", 3)
     v, span, dropper = line_in[0], line_in[1], line_in[2]
-    gain = g.G if o.harmonic_error == "disturbance" else -g.P_inv
+    gain = -g.P_inv if g.learns_force else g.G
     table = ca.interpolant("ctrl_gain", "linear", [g.G_freqs_hz],
                            np.column_stack([gain.real, gain.imag]).ravel())
     f_top = float(g.G_freqs_hz[-1])
@@ -195,7 +194,7 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     v = 0
     for k_i, xi_i in zip(K, xi):
         v = v - k_i * xi_i
-    by_force = g.options.harmonic_error == "force"
+    by_force = g.learns_force
     for j in range(K_h):
         # the harmonic law adds sum_j Re psi_j ("force") or sum_j Re(G_j psi_j)
         Gr, Gi = line[1 + 4 * j + 2], line[1 + 4 * j + 3]
@@ -212,7 +211,7 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     # (+6 N on the EN 50318 reference case). Nor does a contact loss: the load cells then read
     # the true contact force, 0, which the mean contact force counts; integrating it makes
     # the long-run mean of the measured force F_ref (README, "the mean contact force").
-    if K_h == 0:
+    if g.options.law == "lqr":
         dz = line[0] * g.Ts * f
         windup = ca.logic_and(ca.fabs(v) > g.u_max, v * (-K[nx + 2 + nb] * dz) > 0)
         z_next = z + ca.if_else(windup, 0, dz)

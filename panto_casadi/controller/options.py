@@ -18,7 +18,8 @@ from ..errors import InputError
 OPTION_NAMES = {"lag_s": "--lag", "delay_s": "--delay", "force_limit_N": "--force-limit",
                 "rate_limit_N_per_s": "--rate-limit", "period_s": "--period",
                 "noise_y1_m": "--noise-y1", "noise_force_N": "--noise-force",
-                "location": "--actuator", "law": "--law"}
+                "location": "--actuator", "law": "--law",
+                "lqr_span_harmonics": "--span-harmonics"}
 
 #: Where the actuator acts (:class:`ActuatorOptions`.location).
 LOCATIONS = ("frame", "panhead")
@@ -105,12 +106,15 @@ class DesignOptions:
     the catenary's mean static elasticity over a central span when a catenary is given, else
     3000 N/m. The line's stiffness varies about it (2000 to 4900 N/m on the EN 50318 line);
     that variation is the disturbance."""
-    wire_damping_Ns_per_m: float = 0.0
+    wire_damping_Ns_per_m: float | None = None
     """A dashpot from the panhead to the ground beside the spring of the design model's line
-    [N s/m]. A tensioned wire's point impedance is 2 sqrt(T rho) (force per velocity, the
-    same for a load moving slower than the wave speed): 329 N s/m for the EN 50318 contact
-    wire (20 kN, 1.35 kg/m). At 12.8 Hz that is 26 000 N/m, ten times the static contact
-    stiffness, and measured so on the FE line (the README); 0: the line as a spring only."""
+    [N s/m]; None: the contact wire's point impedance 2 sqrt(T rho) when a catenary is given
+    (:func:`~panto_casadi.pipeline_control.wire_impedance`), else 0 (the line as a spring
+    only). A tensioned wire opposes a point load with that impedance (force per velocity,
+    the same for a load moving slower than the wave speed): 329 N s/m for the EN 50318
+    contact wire (20 kN, 1.35 kg/m). At 12.8 Hz that is 26 000 N/m, ten times the static
+    contact stiffness, and measured so on the FE line (the README). It damps the panhead
+    mode on the line, so a law designed with it adds less damping of its own there."""
     weight_force: float = 1.0
     """LQR weight on the low-passed contact-force error f_lp^2 per sample [1/N^2] (only the
     band the delayed, lagged actuator can reach is weighted, see ``force_filter_hz``)."""
@@ -186,6 +190,10 @@ class DesignOptions:
     20 % stiff and light (up to +27 %), better from 120 km/h (-13 .. -81 %), and the linear
     sensitivity check (which finds |S| > 1 below 1.3 Hz on the friction-free spring model at
     every speed) cannot place the limit; see the README."""
+    lqr_span_harmonics: int = 0
+    """The LQR law's cancellers: an LMS phasor (as the harmonic law's "force" ones) at each of
+    the lowest span harmonics n v / L, n = 1 .. lqr_span_harmonics, on top of the LQR, so
+    that the loop's sensitivity is zero there (0: the LQR alone)."""
     contact_force_min_N: float = 0.0
     """A measured contact force at or below this is contact loss [N]: the harmonic law's
     cancellers stop learning until the panhead is back on the wire. The LQR's integral does
@@ -200,8 +208,14 @@ class DesignOptions:
                nonnegative=("wire_damping_Ns_per_m", "weight_force", "weight_integral",
                             "frame_force_noise_N",
                             "weight_rate", "weight_panhead", "n_harmonics", "on_span_hz",
-                            "n_dropper_harmonics", "harmonic_f_min_hz"),
+                            "n_dropper_harmonics", "harmonic_f_min_hz", "lqr_span_harmonics"),
                choices={"law": LAWS, "harmonic_error": ("force", "disturbance")})
+        if not (isinstance(self.lqr_span_harmonics, int) and self.lqr_span_harmonics <= 24):
+            raise InputError(f"--span-harmonics: must be a whole number from 0 to 24, got "
+                             f"{self.lqr_span_harmonics!r}")
+        if self.lqr_span_harmonics and self.law != "lqr":
+            raise InputError("--span-harmonics: only with --law lqr (the harmonic law has its "
+                             "own cancellers)")
         if self.n_dropper_harmonics > self.n_harmonics:
             raise InputError("DesignOptions.n_dropper_harmonics: must be <= n_harmonics")
         if self.weight_force == 0 and self.weight_integral == 0:
