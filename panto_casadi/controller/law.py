@@ -28,8 +28,8 @@ further; it integrates through the rate limit and through contact loss (F = 0 is
 force then), so the mean of the measured force is F_ref (the harmonic law's phasors stop
 learning while F <= ``contact_force_min_N``).
 
-The harmonic law (``law = "harmonic"``, the default) replaces the LQR term by an internal
-model of the span-periodic disturbance: one canceller per harmonic slot j at f_j = n_j v / L
+The harmonic law (``law = "harmonic"``, an option; the LQR is the default) replaces the LQR
+term by an internal model of the span-periodic disturbance: one canceller per harmonic slot j at f_j = n_j v / L
 (:func:`ctrl_line`, from the train speed v, the span length L and the dropper spacing), a
 phasor psi_j with u = sum_j Re psi_j and, while in contact and off the force limit,
 
@@ -38,7 +38,9 @@ phasor psi_j with u = sum_j Re psi_j and, while in contact and off the force lim
 the stationary form of an LMS that drives the force's component at f_j to zero (P the design
 model's force response to the command, mu = Ts / adapt_time). As a linear system it is a
 resonator at each f_j: the sensitivity is zero there and the controller stays out of the way
-between the harmonics, where a periodic line does not excite.
+between the harmonics, where a periodic line does not excite. The LQR law can carry such
+cancellers too (``lqr_span_harmonics``: the lowest span harmonics, learning from the force
+error, beside the LQR term and its integral).
 
 Phi, Gamma = prm_transition(p, Ts) and every gain are constants of the Function (numbers of the
 design). State vector (the order of the C ``ctrl_state``'s fields)::
