@@ -30,8 +30,9 @@ learning while F <= ``contact_force_min_N``).
 
 The harmonic law (``law = "harmonic"``, an option; the LQR is the default) replaces the LQR
 term by an internal model of the span-periodic disturbance: one canceller per harmonic slot j
-at f_j = n_j v / L (:func:`ctrl_line`, from the train speed v, the span length L and the dropper spacing), a
-phasor psi_j with u = sum_j Re psi_j and, while in contact and off the force limit,
+at f_j = n_j v / L (:func:`ctrl_line`, from the train speed v, the span length L and the
+dropper spacing), a phasor psi_j with u = sum_j Re psi_j and, while in contact and off the
+force limit,
 
     psi_j <- exp(2 pi i f_j Ts) (psi_j + g_j (F - F_ref)),   g_j = -2 mu / P(exp(2 pi i f_j Ts))
 
