@@ -480,6 +480,18 @@ def test_the_lqr_laws_span_canceller_removes_its_harmonic_in_an_independent_simu
     assert amp0[True][0] / amp0[False][0] > 0.3
 
 
+def _same_commands(c, py):
+    """The C controller ``c`` and the Python Function ``py`` (lines set) command the same to
+    1e-12 over 4 s of a frame motion and a force at the span-passing frequency of 160 km/h."""
+    t = np.arange(4000) * 1e-3
+    meas = np.column_stack([1e-3 * np.sin(4.6 * t),
+                            F0 + 20 * np.sin(2 * np.pi * 160 / 3.6 / 60 * t)])
+    u_c = np.array([c.step(m) for m in meas])
+    u_py = np.array([py.step(m) for m in meas])
+    assert np.max(np.abs(u_c - u_py)) <= 1e-12 * max(1.0, np.max(np.abs(u_py)))
+    assert np.max(np.abs(u_py)) > 1.0
+
+
 @needs_cc
 def test_the_harmonic_law_in_c_is_the_function_python_evaluates(tmp_path):
     g = design(PRM, F0, options=DesignOptions(law="harmonic"), contact_stiffness=K0)
@@ -494,13 +506,7 @@ def test_the_harmonic_law_in_c_is_the_function_python_evaluates(tmp_path):
     on = line[3::4] ** 2 + line[4::4] ** 2 > 0
     assert line[0] == 1.0 and 0 < on.sum() < 24
     assert math.atan2(line[2], line[1]) == pytest.approx(2 * math.pi * 160 / 3.6 / 60 * 1e-3)
-    t = np.arange(4000) * 1e-3
-    meas = np.column_stack([1e-3 * np.sin(4.6 * t),
-                            F0 + 20 * np.sin(2 * np.pi * 160 / 3.6 / 60 * t)])
-    u_c = np.array([c.step(m) for m in meas])
-    u_py = np.array([py.step(m) for m in meas])
-    assert np.max(np.abs(u_c - u_py)) <= 1e-12 * max(1.0, np.max(np.abs(u_py)))
-    assert np.max(np.abs(u_py)) > 1.0
+    _same_commands(c, py)
 
 
 @needs_cc
@@ -513,13 +519,7 @@ def test_the_lqr_laws_span_cancellers_in_c_are_the_function_python_evaluates(tmp
         ctl.set_line(160 / 3.6, 60.0, 6.25)  # the dropper spacing moves no slot of the LQR's
     assert math.atan2(py.line[6], py.line[5]) == pytest.approx(
         2 * math.pi * 2 * 160 / 3.6 / 60 * 1e-3)
-    t = np.arange(4000) * 1e-3
-    meas = np.column_stack([1e-3 * np.sin(4.6 * t),
-                            F0 + 20 * np.sin(2 * np.pi * 160 / 3.6 / 60 * t)])
-    u_c = np.array([c.step(m) for m in meas])
-    u_py = np.array([py.step(m) for m in meas])
-    assert np.max(np.abs(u_c - u_py)) <= 1e-12 * max(1.0, np.max(np.abs(u_py)))
-    assert np.max(np.abs(u_py)) > 1.0
+    _same_commands(c, py)
 
 
 class _Injected(ActuatedPRMPantograph):
