@@ -373,7 +373,7 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
         line = (ref_speed / 3.6, span, dropper)
         for act in (actuator, panhead):
             opt_a = (options if act.location == "frame"
-                     else panhead_design(options, wire_impedance(case)))
+                     else panhead_design(options, c_wire))
             g_a = design(ref, F_ref, act, sensor, opt_a, contact_stiffness=k_mean,
                          wire_damping=c_wire)
             stab_a = stability_summary(g_a, k_range)
