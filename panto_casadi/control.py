@@ -84,9 +84,14 @@ def _parser():
                    help="control law: lqr (LQR behind the speed gate, default) or harmonic "
                         "(an internal model of the span-periodic disturbance)")
     p.add_argument("--span-harmonics", type=int, default=0, metavar="N",
-                   help="with --law lqr: LMS cancellers at the lowest N span harmonics n v/L "
-                        "on top of the LQR (default 0: none; an option, not robust on every "
-                        "plant, see the README)")
+                   help="with --law lqr: act on the lowest N span harmonics n v/L beside the "
+                        "LQR, as --span-mode says (default 0: the LQR alone; an option, not "
+                        "better on every plant, see the README)")
+    p.add_argument("--span-mode", choices=("notch", "cancel"), default="notch",
+                   help="what --span-harmonics does: notch (default), take those harmonics "
+                        "out of the LQR's command, so the contact force keeps its passive "
+                        "content there on any plant; cancel, LMS cancellers that drive them "
+                        "to zero on the design model")
     a, s = ActuatorOptions(), SensorOptions()
     for name, default, unit, what in (
             ("lag", a.lag_s, "s", "actuator first-order lag"),
@@ -109,7 +114,8 @@ def main(argv=None) -> int:
                                rate_limit_N_per_s=args.rate_limit)
     sensor = SensorOptions(period_s=args.period, noise_y1_m=args.noise_y1,
                            noise_force_N=args.noise_force)
-    options = DesignOptions(law=args.law, lqr_span_harmonics=args.span_harmonics)
+    options = DesignOptions(law=args.law, lqr_span_harmonics=args.span_harmonics,
+                            lqr_span_mode=args.span_mode)
     actuator.validate()
     sensor.validate()
     options.validate()

@@ -458,18 +458,20 @@ def test_the_sensitivity_is_the_ratio_of_an_independent_simulation():
 
 
 def test_the_lqr_laws_span_canceller_removes_its_harmonic_in_an_independent_simulation():
-    """``lqr_span_harmonics = 1``: a phasor at the span-passing frequency v / L on top of the
-    LQR. In the hand-written simulation with a disturbance at v / L and at 2 v / L the
-    contact force keeps nothing at v / L (the internal-model principle: the sensitivity is
-    zero at a resonator's frequency in any stable loop), and at 2 v / L what the loop's |S|
-    says; the LQR alone keeps most of it at v / L."""
+    """``lqr_span_harmonics = 1``, ``lqr_span_mode = "cancel"``: a phasor at the
+    span-passing frequency v / L on top of the LQR. In the hand-written simulation with a
+    disturbance at v / L and at 2 v / L the contact force keeps nothing at v / L (the
+    internal-model principle: the sensitivity is zero at a resonator's frequency in any
+    stable loop), and at 2 v / L what the loop's |S| says; the LQR alone keeps most of it at
+    v / L."""
     p = PRM.replace(F_c=0.0, D_c=10.0, D_d=10.0)
     v, span = 42.0, 60.0
     f1 = v / span
     line = (v, span, 0.0)
     g0 = design(p, F0, contact_stiffness=K0)
-    g = design(p, F0, options=DesignOptions(lqr_span_harmonics=1), contact_stiffness=K0)
-    assert g.n_harmonics == 1 and g0.n_harmonics == 0
+    g = design(p, F0, options=DesignOptions(lqr_span_harmonics=1, lqr_span_mode="cancel"),
+               contact_stiffness=K0)
+    assert g.n_harmonics == 1 and g0.n_harmonics == 0 and g.learns_force
     S = stability.sensitivity(g, [f1, 2 * f1], line=line)
     assert S[0] < 1e-6 and S[1] > 0.1
     amp = _disturbed_amplitudes(g, p, [f1, 2 * f1], line=line, n=30000)
@@ -509,9 +511,34 @@ def test_the_harmonic_law_in_c_is_the_function_python_evaluates(tmp_path):
     _same_commands(c, py)
 
 
+def test_the_lqr_laws_span_notch_leaves_the_passive_harmonic_on_any_plant():
+    """``lqr_span_harmonics = 1``, ``lqr_span_mode = "notch"``: the LQR's command keeps nothing
+    at v / L, so the loop gain there is zero and the contact force's component at v / L is the
+    passive one whatever the plant: in the hand-written simulation of a plant 20 % off the
+    design model (masses light, springs soft) the active over passive amplitude at v / L is 1,
+    where the LQR alone changes it; at 2 v / L what the loop's |S| says."""
+    p = PRM.replace(F_c=0.0, D_c=10.0, D_d=10.0)
+    v, span = 42.0, 60.0
+    f1 = v / span
+    line = (v, span, 0.0)
+    g0 = design(p, F0, contact_stiffness=K0)
+    g = design(p, F0, options=DesignOptions(lqr_span_harmonics=1), contact_stiffness=K0)
+    assert g.notches and not g.learns_force
+    plant = p.replace(m_a=0.8 * p.m_a, m_b=0.8 * p.m_b, K_c=1.2 * p.K_c, K_d=1.2 * p.K_d)
+    S = stability.sensitivity(g, [f1, 2 * f1], line=line, plant=plant)
+    assert S[0] == pytest.approx(1.0, abs=1e-9)
+    assert abs(stability.sensitivity(g0, [f1], plant=plant)[0] - 1.0) > 0.05
+    amp = _disturbed_amplitudes(g, plant, [f1, 2 * f1], line=line, n=30000)
+    ratio = amp[True] / amp[False]
+    assert ratio[0] == pytest.approx(1.0, abs=0.02), ratio
+    assert ratio[1] == pytest.approx(S[1], rel=0.05)
+
+
 @needs_cc
-def test_the_lqr_laws_span_cancellers_in_c_are_the_function_python_evaluates(tmp_path):
-    g = design(PRM, F0, options=DesignOptions(lqr_span_harmonics=2), contact_stiffness=K0)
+@pytest.mark.parametrize("mode", ["notch", "cancel"])
+def test_the_lqr_laws_span_slots_in_c_are_the_function_python_evaluates(tmp_path, mode):
+    g = design(PRM, F0, options=DesignOptions(lqr_span_harmonics=2, lqr_span_mode=mode),
+               contact_stiffness=K0)
     c_code.write(g, tmp_path / "c")
     c = c_code.CController(c_code.compile_library(tmp_path / "c", tmp_path / "s.so"))
     py = PyController(g)

@@ -150,7 +150,14 @@ class ControllerDesign:
     def learns_force(self) -> bool:
         """The cancellers learn from the force error (an LMS through 1/P; always for the LQR
         law's cancellers) rather than from the contact-force disturbance."""
-        return self.options.law == "lqr" or self.options.harmonic_error == "force"
+        o = self.options
+        return ((o.law == "lqr" and o.lqr_span_mode == "cancel")
+                or (o.law == "harmonic" and o.harmonic_error == "force"))
+
+    @property
+    def notches(self) -> bool:
+        """The LQR law's slots are notches of its own command (``lqr_span_mode`` "notch")."""
+        return self.options.law == "lqr" and self.options.lqr_span_mode == "notch"
 
     @property
     def n_buffer(self) -> int:

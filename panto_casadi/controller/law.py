@@ -141,7 +141,8 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
         return ca.Function("ctrl_line", [x], [gate], ["line_in"], ["line"])
     line_in = ca.MX.sym("line_in", 3)
     v, span, dropper = line_in[0], line_in[1], line_in[2]
-    gain = -g.P_inv if g.learns_force else g.G
+    # the notches' slots carry no gain (1): they filter the LQR's own command
+    gain = (np.ones_like(g.G) if g.notches else -g.P_inv if g.learns_force else g.G)
     table = ca.interpolant("ctrl_gain", "linear", [g.G_freqs_hz],
                            np.column_stack([gain.real, gain.imag]).ravel())
     f_top = float(g.G_freqs_hz[-1])
@@ -197,11 +198,16 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     v = 0
     for k_i, xi_i in zip(K, xi):
         v = v - k_i * xi_i
-    by_force = g.learns_force
+    by_force, notch = g.learns_force, g.notches
     for j in range(K_h):
-        # the harmonic law adds sum_j Re psi_j ("force") or sum_j Re(G_j psi_j)
+        # the harmonic law adds sum_j Re psi_j ("force") or sum_j Re(G_j psi_j); the LQR's
+        # notches take out sum_j Re psi_j, the LQR command's own component at f_j
         Gr, Gi = line[1 + 4 * j + 2], line[1 + 4 * j + 3]
-        v = v + (psi[2 * j] if by_force else Gr * psi[2 * j] - Gi * psi[2 * j + 1])
+        if notch:
+            v = v - psi[2 * j]
+        else:
+            v = v + (psi[2 * j] if by_force else Gr * psi[2 * j] - Gi * psi[2 * j + 1])
+    e_notch = v
     v = line[0] * v  # the speed gate (ctrl_line): off, the pantograph is passive
     # limits: rate, then force (the result stays within the rate limit)
     u = ca.fmin(ca.fmax(v, u_prev - g.du_max), u_prev + g.du_max)
@@ -224,15 +230,20 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     # the phasors learn while in contact and off the force limit (anti-windup):
     # "force":       psi_j <- R_j (psi_j + 2 mu G_j (F - F_ref)), G_j = -1/P(f_j): an LMS
     # "disturbance": psi_j <- R_j (psi_j + 2 mu r), r = f_d - sum_j Re psi_j: f_d's phasors
+    # "notch" (the LQR's): psi_j <- R_j (psi_j + 2 mu e), e the command less sum_j Re psi_j:
+    #                an adaptive notch of the command at f_j, whatever the plant (no model in it)
     mu2 = 2.0 * g.Ts / g.options.adapt_time_s
-    if by_force:
-        r = f
+    if notch:
+        r_l = mu2 * e_notch
     else:
-        r = f_d
-        for j in range(K_h):
-            r = r - psi[2 * j]
-    learn = ca.logic_and(contact, ca.fabs(u) < g.u_max)
-    r_l = ca.if_else(learn, mu2 * r, 0)
+        if by_force:
+            r = f
+        else:
+            r = f_d
+            for j in range(K_h):
+                r = r - psi[2 * j]
+        learn = ca.logic_and(contact, ca.fabs(u) < g.u_max)
+        r_l = ca.if_else(learn, mu2 * r, 0)
     psi_next = []
     for j in range(K_h):
         c, s = line[1 + 4 * j], line[1 + 4 * j + 1]

@@ -19,7 +19,7 @@ OPTION_NAMES = {"lag_s": "--lag", "delay_s": "--delay", "force_limit_N": "--forc
                 "rate_limit_N_per_s": "--rate-limit", "period_s": "--period",
                 "noise_y1_m": "--noise-y1", "noise_force_N": "--noise-force",
                 "location": "--actuator", "law": "--law",
-                "lqr_span_harmonics": "--span-harmonics"}
+                "lqr_span_harmonics": "--span-harmonics", "lqr_span_mode": "--span-mode"}
 
 #: Where the actuator acts (:class:`ActuatorOptions`.location).
 LOCATIONS = ("frame", "panhead")
@@ -191,9 +191,15 @@ class DesignOptions:
     sensitivity check (which finds |S| > 1 below 1.3 Hz on the friction-free spring model at
     every speed) cannot place the limit; see the README."""
     lqr_span_harmonics: int = 0
-    """The LQR law's cancellers: an LMS phasor (as the harmonic law's "force" ones) at each of
-    the lowest span harmonics n v / L, n = 1 .. lqr_span_harmonics, on top of the LQR, so
-    that the loop's sensitivity is zero there (0: the LQR alone)."""
+    """Span harmonics n v / L, n = 1 .. lqr_span_harmonics, that the LQR law treats apart, one
+    phasor slot each, as ``lqr_span_mode`` says (0: the LQR alone). The LQR's |S| exceeds 1
+    around the first span harmonic at 115-170 km/h on 60 m spans (README)."""
+    lqr_span_mode: str = "notch"
+    """What the LQR law's slots (``lqr_span_harmonics``) do at n v / L: "notch", an adaptive
+    notch of the LQR's own command (the command keeps nothing at those harmonics, so the loop
+    gain there is zero and the contact force's harmonic is the passive one, |S| = 1, on any
+    plant); "cancel", an LMS canceller through the design model's 1/P (|S| = 0 on the
+    model, not robust: see the README)."""
     contact_force_min_N: float = 0.0
     """A measured contact force at or below this is contact loss [N]: the harmonic law's
     cancellers stop learning until the panhead is back on the wire. The LQR's integral does
@@ -209,7 +215,8 @@ class DesignOptions:
                             "frame_force_noise_N",
                             "weight_rate", "weight_panhead", "n_harmonics", "on_span_hz",
                             "n_dropper_harmonics", "harmonic_f_min_hz", "lqr_span_harmonics"),
-               choices={"law": LAWS, "harmonic_error": ("force", "disturbance")})
+               choices={"law": LAWS, "harmonic_error": ("force", "disturbance"),
+                        "lqr_span_mode": ("notch", "cancel")})
         if not (isinstance(self.lqr_span_harmonics, int) and self.lqr_span_harmonics <= 24):
             raise InputError(f"--span-harmonics: must be a whole number from 0 to 24, got "
                              f"{self.lqr_span_harmonics!r}")
