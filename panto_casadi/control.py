@@ -83,15 +83,15 @@ def _parser():
     p.add_argument("--law", choices=LAWS, default="lqr",
                    help="control law: lqr (LQR behind the speed gate, default) or harmonic "
                         "(an internal model of the span-periodic disturbance)")
-    p.add_argument("--span-harmonics", type=int, default=0, metavar="N",
-                   help="with --law lqr: act on the lowest N span harmonics n v/L beside the "
-                        "LQR, as --span-mode says (default 0: the LQR alone; an option, not "
-                        "better on every plant, see the README)")
+    p.add_argument("--span-harmonics", type=int, default=None, metavar="N",
+                   help="with --law lqr: treat the lowest N span harmonics n v/L apart, as "
+                        "--span-mode says (default 1; 0: the LQR alone)")
     p.add_argument("--span-mode", choices=("notch", "cancel"), default="notch",
                    help="what --span-harmonics does: notch (default), take those harmonics "
-                        "out of the LQR's command, so the contact force keeps its passive "
+                        "out of the LQR's command where the LQR alone would amplify them on "
+                        "its design model (|S| > 1), so the contact force keeps its passive "
                         "content there on any plant; cancel, LMS cancellers that drive them "
-                        "to zero on the design model")
+                        "to zero on the design model (not robust, see the README)")
     a, s = ActuatorOptions(), SensorOptions()
     for name, default, unit, what in (
             ("lag", a.lag_s, "s", "actuator first-order lag"),
@@ -114,8 +114,11 @@ def main(argv=None) -> int:
                                rate_limit_N_per_s=args.rate_limit)
     sensor = SensorOptions(period_s=args.period, noise_y1_m=args.noise_y1,
                            noise_force_N=args.noise_force)
-    options = DesignOptions(law=args.law, lqr_span_harmonics=args.span_harmonics,
-                            lqr_span_mode=args.span_mode)
+    if args.span_harmonics is not None and args.law != "lqr":
+        raise InputError("--span-harmonics: only with --law lqr (the harmonic law has its own "
+                         "cancellers)")
+    options = DesignOptions(law=args.law, lqr_span_mode=args.span_mode, **(
+        {} if args.span_harmonics is None else {"lqr_span_harmonics": args.span_harmonics}))
     actuator.validate()
     sensor.validate()
     options.validate()

@@ -468,7 +468,7 @@ def test_the_lqr_laws_span_canceller_removes_its_harmonic_in_an_independent_simu
     v, span = 42.0, 60.0
     f1 = v / span
     line = (v, span, 0.0)
-    g0 = design(p, F0, contact_stiffness=K0)
+    g0 = design(p, F0, options=DesignOptions(lqr_span_harmonics=0), contact_stiffness=K0)
     g = design(p, F0, options=DesignOptions(lqr_span_harmonics=1, lqr_span_mode="cancel"),
                contact_stiffness=K0)
     assert g.n_harmonics == 1 and g0.n_harmonics == 0 and g.learns_force
@@ -537,8 +537,9 @@ def test_the_lqr_laws_span_notch_leaves_the_passive_harmonic_on_any_plant():
 @needs_cc
 @pytest.mark.parametrize("mode", ["notch", "cancel"])
 def test_the_lqr_laws_span_slots_in_c_are_the_function_python_evaluates(tmp_path, mode):
-    g = design(PRM, F0, options=DesignOptions(lqr_span_harmonics=2, lqr_span_mode=mode),
-               contact_stiffness=K0)
+    # notch_above ~0: both notches on at 160 km/h (by default only where the LQR's |S| > 1)
+    g = design(PRM, F0, options=DesignOptions(lqr_span_harmonics=2, lqr_span_mode=mode,
+                                              notch_above=1e-9), contact_stiffness=K0)
     c_code.write(g, tmp_path / "c")
     c = c_code.CController(c_code.compile_library(tmp_path / "c", tmp_path / "s.so"))
     py = PyController(g)

@@ -108,6 +108,10 @@ class ControllerDesign:
     f_d. The law adds u_j = Re(G(f_j) psi_j), psi_j f_d's phasor at harmonic j."""
     P_inv: np.ndarray = None
     """1 / P on the grid (the force-error form of the harmonic law)."""
+    S_lqr: np.ndarray | None = None
+    """|S| of the LQR law alone on its design model on the grid (the LQR's notches,
+    ``lqr_span_mode`` "notch": a slot is on where this exceeds ``notch_above``); None for
+    the other laws."""
     c_w: float = 0.0
     """Dashpot of the design model's line [N s/m] (``DesignOptions.wire_damping_Ns_per_m``):
     F - F_ref = k0 dy2 + c_w dy2' + f_d."""
@@ -339,10 +343,18 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
     G_f = np.arange(0.01, options.harmonic_f_max_hz + 0.5, 0.01)
     G, P_inv = harmonic_gain(A, B, C, K, G_f, Ts)
     chain = prm if mdl.is_chain(prm) else None
-    return ControllerDesign(
+    g = ControllerDesign(
         prm=None if chain else prm, chain=chain, F_ref=float(F_ref), F_ext0=F_ext0,
         y2_static=float(x_s[lay.i_head]), Ts=Ts, delay_steps=D,
         alpha=alpha, c_a=c_a, beta=beta, k0=float(k0), c_w=float(c_w), L=L, K=K,
         u_max=actuator.force_limit_N,
         du_max=actuator.rate_limit_N_per_s * Ts, actuator=actuator, sensor=sensor,
         options=options, G_freqs_hz=G_f, G=G, P_inv=P_inv)
+    if g.notches and g.n_harmonics:
+        # where the LQR alone would amplify the line's harmonics on its own design model: the
+        # loop of the law's own Function (estimator, delay, lag) without its slots
+        from .stability import sensitivity  # stability builds on this module
+        plain = dataclasses.replace(g, options=dataclasses.replace(options,
+                                                                   lqr_span_harmonics=0))
+        g = dataclasses.replace(g, S_lqr=sensitivity(plain, G_f))
+    return g

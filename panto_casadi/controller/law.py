@@ -146,6 +146,8 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
     table = ca.interpolant("ctrl_gain", "linear", [g.G_freqs_hz],
                            np.column_stack([gain.real, gain.imag]).ravel())
     f_top = float(g.G_freqs_hz[-1])
+    amplifies = (ca.interpolant("ctrl_s_lqr", "linear", [g.G_freqs_hz], g.S_lqr)
+                 if g.S_lqr is not None else None)
     f1 = ca.fmax(v, 0) / ca.fmax(span, 1e-9)
     # the gate: the whole law acts only from the span-passing frequency the schedule found
     # robust (:mod:`.schedule`); below it the pantograph is passive (u = 0)
@@ -157,6 +159,8 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
         Gr, Gi = G[0], G[1]
         on = ca.logic_and(ca.logic_and(f >= o.harmonic_f_min_hz, f <= o.harmonic_f_max_hz),
                           ca.logic_and(f1 > 0, Gr * Gr + Gi * Gi <= o.harmonic_gain_max ** 2))
+        if amplifies is not None:  # a notch only where the LQR would amplify (design.S_lqr)
+            on = ca.logic_and(on, amplifies(ca.fmin(f, f_top)) > o.notch_above)
         # a slot that is off holds no phasor at all (no undamped mode in the loop)
         out += [ca.if_else(on, ca.cos(th), 0), ca.if_else(on, ca.sin(th), 0),
                 ca.if_else(on, Gr, 0), ca.if_else(on, Gi, 0)]

@@ -190,7 +190,7 @@ class DesignOptions:
     20 % stiff and light (up to +27 %), better from 120 km/h (-13 .. -81 %), and the linear
     sensitivity check (which finds |S| > 1 below 1.3 Hz on the friction-free spring model at
     every speed) cannot place the limit; see the README."""
-    lqr_span_harmonics: int = 0
+    lqr_span_harmonics: int = 1
     """Span harmonics n v / L, n = 1 .. lqr_span_harmonics, that the LQR law treats apart, one
     phasor slot each, as ``lqr_span_mode`` says (0: the LQR alone). The LQR's |S| exceeds 1
     around the first span harmonic at 115-170 km/h on 60 m spans (README)."""
@@ -200,6 +200,10 @@ class DesignOptions:
     gain there is zero and the contact force's harmonic is the passive one, |S| = 1, on any
     plant); "cancel", an LMS canceller through the design model's 1/P (|S| = 0 on the
     model, not robust: see the README)."""
+    notch_above: float = 1.0
+    """The LQR's notches act only at the span harmonics where the LQR alone has |S| above this
+    on its design model (its own loop with the line as the design's spring and dashpot): the
+    law then leaves the contact force's passive content there and acts as the LQR elsewhere."""
     contact_force_min_N: float = 0.0
     """A measured contact force at or below this is contact loss [N]: the harmonic law's
     cancellers stop learning until the panhead is back on the wire. The LQR's integral does
@@ -210,7 +214,7 @@ class DesignOptions:
         _check(self, positive=("contact_stiffness_N_per_m", "weight_input",
                                "disturbance_time_s", "frame_force_time_s", "force_filter_hz",
                                "adapt_time_s", "harmonic_f_max_hz", "harmonic_gain_max",
-                               "harmonic_inner_input_weight"),
+                               "harmonic_inner_input_weight", "notch_above"),
                nonnegative=("wire_damping_Ns_per_m", "weight_force", "weight_integral",
                             "frame_force_noise_N",
                             "weight_rate", "weight_panhead", "n_harmonics", "on_span_hz",
@@ -220,9 +224,6 @@ class DesignOptions:
         if not (isinstance(self.lqr_span_harmonics, int) and self.lqr_span_harmonics <= 24):
             raise InputError(f"--span-harmonics: must be a whole number from 0 to 24, got "
                              f"{self.lqr_span_harmonics!r}")
-        if self.lqr_span_harmonics and self.law != "lqr":
-            raise InputError("--span-harmonics: only with --law lqr (the harmonic law has its "
-                             "own cancellers)")
         if self.n_dropper_harmonics > self.n_harmonics:
             raise InputError("DesignOptions.n_dropper_harmonics: must be <= n_harmonics")
         if self.weight_force == 0 and self.weight_integral == 0:
