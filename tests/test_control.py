@@ -534,6 +534,38 @@ def test_the_lqr_laws_span_notch_leaves_the_passive_harmonic_on_any_plant():
     assert ratio[1] == pytest.approx(S[1], rel=0.05)
 
 
+def test_the_notch_is_on_only_where_the_lqr_alone_amplifies_and_off_it_is_the_lqr():
+    """The default law (one notch slot) on the PRM with the line as a spring and the wire's
+    dashpot: at a span-passing frequency where the LQR alone has |S| > 1 on the design model
+    (recomputed here from the LQR-only design) the slot is on and |S| there is 1; where
+    |S| < 1 it is off, and the commands are the LQR-only law's, bit for bit."""
+    opts = DesignOptions(wire_damping_Ns_per_m=2 * math.sqrt(20000 * 1.35))
+    g = design(PRM, F0, options=opts, contact_stiffness=K0)
+    g0 = design(PRM, F0, options=dataclasses.replace(opts, lqr_span_harmonics=0),
+                contact_stiffness=K0)
+    assert g.notches and g.n_harmonics == 1 and g0.n_harmonics == 0
+    on_any = off_any = False
+    for v_kmh in (120.0, 140.0, 160.0, 200.0):
+        line = (v_kmh / 3.6, 60.0, 6.25)
+        f1 = line[0] / line[1]
+        S0 = stability.sensitivity(g0, [f1], line=line)[0]
+        py, py0 = PyController(g), PyController(g0)
+        py.set_line(*line)
+        py0.set_line(*line)
+        on = py.line[1] != 0.0
+        assert on == (S0 > 1.0), (v_kmh, S0)
+        if on:
+            on_any = True
+            assert stability.sensitivity(g, [f1], line=line)[0] == pytest.approx(1.0, abs=1e-9)
+        else:
+            off_any = True
+            t = np.arange(3000) * 1e-3
+            meas = np.column_stack([1e-3 * np.sin(4.6 * t),
+                                    F0 + 20 * np.sin(2 * np.pi * f1 * t)])
+            assert [py.step(m) for m in meas] == [py0.step(m) for m in meas]
+    assert on_any and off_any
+
+
 @needs_cc
 @pytest.mark.parametrize("mode", ["notch", "cancel"])
 def test_the_lqr_laws_span_slots_in_c_are_the_function_python_evaluates(tmp_path, mode):
