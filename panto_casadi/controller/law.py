@@ -39,9 +39,17 @@ force limit,
 the stationary form of an LMS that drives the force's component at f_j to zero (P the design
 model's force response to the command, mu = Ts / adapt_time). As a linear system it is a
 resonator at each f_j: the sensitivity is zero there and the controller stays out of the way
-between the harmonics, where a periodic line does not excite. The LQR law can carry such
-cancellers too (``lqr_span_harmonics``: the lowest span harmonics, learning from the force
-error, beside the LQR term and its integral).
+between the harmonics, where a periodic line does not excite.
+
+The LQR law has such slots too (``lqr_span_harmonics``, the lowest span harmonics, one by
+default), beside its LQR term and integral. By default (``lqr_span_mode`` "notch") each is an
+adaptive notch of the LQR's own command v, on only where the LQR alone has |S| > notch_above
+at f_j on its design model (:attr:`~.design.ControllerDesign.S_lqr`, a table in ctrl_line)::
+
+    e = v - sum_j Re psi_j,   psi_j <- exp(2 pi i f_j Ts) (psi_j + 2 mu e),   u from e
+
+so the command keeps nothing at f_j and the contact force its passive content there, on any
+plant. "cancel" makes them LMS cancellers learning from the force error, as above.
 
 Phi, Gamma = prm_transition(p, Ts) and every gain are constants of the Function (numbers of the
 design). State vector (the order of the C ``ctrl_state``'s fields)::
