@@ -85,8 +85,8 @@ def _parser():
                         "(an internal model of the span-periodic disturbance)")
     p.add_argument("--span-harmonics", type=int, default=None, metavar="N",
                    help="with --law lqr: treat the lowest N span harmonics n v/L apart, as "
-                        "--span-mode says (default 1; 0: the LQR alone)")
-    p.add_argument("--span-mode", choices=("notch", "cancel"), default="notch",
+                        "--span-mode says (0 to 24, default 1; 0: the LQR alone)")
+    p.add_argument("--span-mode", choices=("notch", "cancel"), default=None,
                    help="what --span-harmonics does: notch (default), take those harmonics "
                         "out of the LQR's command where the LQR alone would amplify them on "
                         "its design model (|S| > 1), so the contact force keeps its passive "
@@ -114,11 +114,15 @@ def main(argv=None) -> int:
                                rate_limit_N_per_s=args.rate_limit)
     sensor = SensorOptions(period_s=args.period, noise_y1_m=args.noise_y1,
                            noise_force_N=args.noise_force)
-    if args.span_harmonics is not None and args.law != "lqr":
-        raise InputError("--span-harmonics: only with --law lqr (the harmonic law has its own "
-                         "cancellers)")
-    options = DesignOptions(law=args.law, lqr_span_mode=args.span_mode, **(
-        {} if args.span_harmonics is None else {"lqr_span_harmonics": args.span_harmonics}))
+    for name, value in (("--span-harmonics", args.span_harmonics),
+                        ("--span-mode", args.span_mode)):
+        if value is not None and args.law != "lqr":
+            raise InputError(f"{name}: only with --law lqr (the harmonic law has its own "
+                             "cancellers)")
+    if args.span_mode is not None and args.span_harmonics == 0:
+        raise InputError("--span-mode: has no effect with --span-harmonics 0")
+    given = {"lqr_span_harmonics": args.span_harmonics, "lqr_span_mode": args.span_mode}
+    options = DesignOptions(law=args.law, **{k: v for k, v in given.items() if v is not None})
     actuator.validate()
     sensor.validate()
     options.validate()

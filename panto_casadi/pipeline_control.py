@@ -17,6 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from . import pipeline
@@ -34,6 +35,7 @@ from .controller import c_code, stability
 from .controller import model as mdl
 from .controller.closed_loop import ControlledPantograph, Pair, run_pair
 from .controller.design import ControllerDesign, design
+from .controller.law import ctrl_line
 from .controller.options import (
     ActuatorOptions,
     DesignOptions,
@@ -170,24 +172,54 @@ def contact_stiffness(case, model) -> tuple[float, float, float]:
     return float(1.0 / e.mean()), float((1.0 / e).min()), float((1.0 / e).max())
 
 
-def stability_summary(g: ControllerDesign, k_range) -> dict:
+#: The span-passing frequencies v / L [Hz] on which the LQR's span-harmonic slots are checked:
+#: up to 3 Hz (400 km/h on 37 m spans), every 0.02 Hz.
+SLOT_CHECK_SPAN_HZ = np.arange(0.02, 3.0 + 1e-9, 0.02)
+
+
+def slot_lines(g: ControllerDesign) -> list[tuple[float, float, float]]:
+    """The lines (v [m/s], L [m], d [m]) of :data:`SLOT_CHECK_SPAN_HZ` from the speed gate up
+    at which at least one of the LQR law's span-harmonic slots is on (empty for the LQR alone
+    and for the harmonic law, whose check is per speed, :func:`sensitivity_check`)."""
+    if g.options.law != "lqr" or not g.n_harmonics:
+        return []
+    line_fn = ctrl_line(g)
+    out = []
+    for f1 in SLOT_CHECK_SPAN_HZ[SLOT_CHECK_SPAN_HZ >= g.options.on_span_hz]:
+        line = (float(f1), 1.0, 0.0)
+        if np.any(np.asarray(line_fn(ca.DM(line))).ravel()[1:] != 0.0):
+            out.append(line)
+    return out
+
+
+def stability_summary(g: ControllerDesign, k_range, lines=None) -> dict:
     """Spectral radius of the closed loop on the friction-free model with the line as a
     spring: nominal (design model), and the largest over all 2^6 corners of the PRM's m_a,
     K_c, D_c, m_b, K_d, D_d (a three-mass chain's 2^9 of its masses, springs and dampers) off
-    by +-20 % with the stiffness at both ends of ``k_range``."""
+    by +-20 % with the stiffness at both ends of ``k_range``; for the LQR law with
+    span-harmonic slots, also at every v / L of :func:`slot_lines` (the slots on as the
+    schedule sets them there; ``lines``: those lines if already computed), the worst of all of
+    it reported."""
+    lines = slot_lines(g) if lines is None else lines
     p0 = mdl.without_friction(g.model)
-    ctl = stability.controller_matrices(g)
     worst, where, n = 0.0, None, 0
-    for factors, p in _corners(g):
-        n += 1
-        for k in k_range:
-            r = stability.spectral_radius(g, plant=p, k=k, controller=ctl)
-            if r > worst:
-                worst, where = r, {"factors": factors, "k_N_per_m": k}
-    return {"nominal_spectral_radius": stability.spectral_radius(g, plant=p0, controller=ctl),
+    nominal = 0.0
+    for line in [None, *lines]:
+        ctl = stability.controller_matrices(g, line)
+        nominal = max(nominal, stability.spectral_radius(g, plant=p0, controller=ctl))
+        for factors, p in _corners(g):
+            n += line is None
+            for k in k_range:
+                r = stability.spectral_radius(g, plant=p, k=k, controller=ctl)
+                if r > worst:
+                    worst, where = r, {"factors": factors, "k_N_per_m": k}
+                    if line is not None:
+                        where["span_hz"] = line[0]
+    return {"nominal_spectral_radius": nominal,
             "worst_spectral_radius_pm20": worst, "worst_case": where,
             "corners": n, "stiffness_range_N_per_m": list(k_range),
-            **stability.margins(g, plant=p0, controller=ctl)}
+            "slot_lines_checked": len(lines),
+            **stability.margins(g, plant=p0, controller=stability.controller_matrices(g))}
 
 
 def sensitivity_check(g: ControllerDesign, speeds_kmh, span_m: float, dropper_m: float,
@@ -327,7 +359,12 @@ def run_control(cfg: Config, prm: PRMParams | Chain, build_dir: Path,
                wire_damping=c_wire)
     if k_range is None:
         k_range = (g.k0 / 1.5, g.k0 * 1.8)
-    stab = stability_summary(g, k_range)
+    lines = slot_lines(g)
+    if lines:
+        log(f"stability check with the span-harmonic slots on at {len(lines)} values of v/L "
+            f"({2 ** len(mdl.robust_names(g.model))} corners of the model +-20 %, "
+            "2 stiffnesses)")
+    stab = stability_summary(g, k_range, lines)
     log(f"controller: delay {g.delay_steps} samples, closed loop spectral radius "
         f"{stab['nominal_spectral_radius']:.6f}, worst with the model off by +-20 % "
         f"{stab['worst_spectral_radius_pm20']:.6f}")

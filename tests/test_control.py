@@ -34,7 +34,13 @@ from panto_casadi.controller.law import PyController
 from panto_casadi.controller.options import ActuatorOptions, DesignOptions, SensorOptions
 from panto_casadi.models import steady
 from panto_casadi.models.prm import PRMParams
-from panto_casadi.pipeline_control import contact_stiffness, reference_prm, wire_impedance
+from panto_casadi.pipeline_control import (
+    contact_stiffness,
+    reference_prm,
+    slot_lines,
+    stability_summary,
+    wire_impedance,
+)
 
 PRM = PRMParams(**dataclasses.asdict(TABLE2))
 F0 = 100.0
@@ -564,6 +570,28 @@ def test_the_notch_is_on_only_where_the_lqr_alone_amplifies_and_off_it_is_the_lq
                                     F0 + 20 * np.sin(2 * np.pi * f1 * t)])
             assert [py.step(m) for m in meas] == [py0.step(m) for m in meas]
     assert on_any and off_any
+
+
+def test_the_notch_stays_in_the_lowest_amplified_band_and_the_stability_check_covers_it():
+    """Table 2's PRM on a spring: the LQR alone has |S| > 1 around the passive zero (below
+    ~0.8 Hz) and again beside the panhead mode (2.4 Hz and up). A notch at v / L = 2.6 Hz would
+    take the gain the loop needs there: some corner of the model +-20 % goes unstable (spectral
+    radius 1.0002, measured). The notch is on in the lowest band only, and the stability check
+    runs the corners with the slot on at every v / L where it is on."""
+    g = design(PRM, F0, contact_stiffness=3000.0)
+    assert 0.6 < g.notch_f_max_hz < 1.0
+    grid = g.G_freqs_hz
+    assert g.S_lqr[np.argmin(np.abs(grid - 2.6))] > 1.0
+    py = PyController(g)
+    py.set_line(2.6 * 60.0, 60.0, 0.0)
+    assert py.line[1] == 0.0  # off beside the panhead mode
+    py.set_line(0.6 * 60.0, 60.0, 0.0)
+    assert py.line[1] != 0.0  # on around the passive zero
+    lines = slot_lines(g)
+    assert lines and all(g.options.on_span_hz <= f1 <= g.notch_f_max_hz for f1, _, _ in lines)
+    summary = stability_summary(g, (2000.0, 5400.0), lines)
+    assert summary["slot_lines_checked"] == len(lines)
+    assert summary["worst_spectral_radius_pm20"] < 1.0
 
 
 @needs_cc

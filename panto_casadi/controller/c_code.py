@@ -63,9 +63,10 @@ HEADER = """\
  * ctrl_set_line: train speed [m/s], span length [m], dropper spacing [m] (0: unknown), from
  * the train's odometry and the line's data; call it after ctrl_init and whenever the speed
  * changes (every sample is fine: it costs about as much as a few ctrl_step calls). Until the
- * first call (or with speed <= 0) the harmonic law is off. Returns 0, or -2 for an argument
- * that is not finite, a negative speed or dropper spacing, or a span length <= 0 (nothing
- * changed).
+ * first call (or with speed <= 0) the law is off (u = 0), and so are the phasors (the
+ * harmonic law's cancellers, the LQR's span-harmonic notch or cancellers in psi). Returns 0,
+ * or -2 for an argument that is not finite, a negative speed or dropper spacing, or a span
+ * length <= 0 (nothing changed).
  * meas[0] = y1: frame displacement ({frame}) from its static position [m, up]
  * meas[1] = F:  contact force, panhead load cells [N]
  * *u      = actuator force command on the frame [N, up]; |u| <= CTRL_U_MAX, and

@@ -110,8 +110,14 @@ class ControllerDesign:
     """1 / P on the grid (the force-error form of the harmonic law)."""
     S_lqr: np.ndarray | None = None
     """|S| of the LQR law alone on its design model on the grid (the LQR's notches,
-    ``lqr_span_mode`` "notch": a slot is on where this exceeds ``notch_above``); None for
-    the other laws."""
+    ``lqr_span_mode`` "notch": a slot is on where this exceeds ``notch_above`` below
+    :attr:`notch_f_max_hz`); None for the other laws."""
+    notch_f_max_hz: float = 0.0
+    """Upper end of the lowest band where the LQR alone has |S| > ``notch_above`` [Hz] (the
+    band around the passive pantograph's low-frequency zero, where the frame follows the
+    wire): the notches act in that band only. Above it lies the band beside the panhead mode,
+    where the loop needs its gain to damp that mode: a notch there can make a corner of the
+    model +-20 % unstable."""
     c_w: float = 0.0
     """Dashpot of the design model's line [N s/m] (``DesignOptions.wire_damping_Ns_per_m``):
     F - F_ref = k0 dy2 + c_w dy2' + f_d."""
@@ -140,8 +146,8 @@ class ControllerDesign:
 
     @property
     def n_harmonics(self) -> int:
-        """Canceller slots: the harmonic law's, or the LQR law's span-harmonic cancellers
-        (``DesignOptions.lqr_span_harmonics``)."""
+        """Phasor slots: the harmonic law's cancellers, or the LQR law's span-harmonic slots
+        (``DesignOptions.lqr_span_harmonics``: notches or cancellers)."""
         o = self.options
         return o.n_harmonics if o.law == "harmonic" else o.lqr_span_harmonics
 
@@ -152,8 +158,9 @@ class ControllerDesign:
 
     @property
     def learns_force(self) -> bool:
-        """The cancellers learn from the force error (an LMS through 1/P; always for the LQR
-        law's cancellers) rather than from the contact-force disturbance."""
+        """The slots are cancellers learning from the force error (an LMS through 1/P: the
+        LQR law's in ``lqr_span_mode`` "cancel", the harmonic law's with ``harmonic_error``
+        "force") rather than from the contact-force disturbance, or notches."""
         o = self.options
         return ((o.law == "lqr" and o.lqr_span_mode == "cancel")
                 or (o.law == "harmonic" and o.harmonic_error == "force"))
@@ -356,5 +363,12 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
         from .stability import sensitivity  # stability builds on this module
         plain = dataclasses.replace(g, options=dataclasses.replace(options,
                                                                    lqr_span_harmonics=0))
-        g = dataclasses.replace(g, S_lqr=sensitivity(plain, G_f))
+        S = sensitivity(plain, G_f)
+        above = S > options.notch_above
+        f_hi = 0.0
+        if above.any():
+            i0 = int(np.argmax(above))
+            rest = np.flatnonzero(~above[i0:])
+            f_hi = float(G_f[i0 + rest[0]] if rest.size else G_f[-1])
+        g = dataclasses.replace(g, S_lqr=S, notch_f_max_hz=f_hi)
     return g

@@ -155,7 +155,7 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
                            np.column_stack([gain.real, gain.imag]).ravel())
     f_top = float(g.G_freqs_hz[-1])
     amplifies = (ca.interpolant("ctrl_s_lqr", "linear", [g.G_freqs_hz], g.S_lqr)
-                 if g.S_lqr is not None else None)
+                 if g.notches else None)
     f1 = ca.fmax(v, 0) / ca.fmax(span, 1e-9)
     # the gate: the whole law acts only from the span-passing frequency the schedule found
     # robust (:mod:`.schedule`); below it the pantograph is passive (u = 0)
@@ -166,9 +166,12 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
         G = table(ca.fmin(f, f_top))
         Gr, Gi = G[0], G[1]
         on = ca.logic_and(ca.logic_and(f >= o.harmonic_f_min_hz, f <= o.harmonic_f_max_hz),
-                          ca.logic_and(f1 > 0, Gr * Gr + Gi * Gi <= o.harmonic_gain_max ** 2))
-        if amplifies is not None:  # a notch only where the LQR would amplify (design.S_lqr)
-            on = ca.logic_and(on, amplifies(ca.fmin(f, f_top)) > o.notch_above)
+                          f1 > 0)
+        if g.notches:  # a notch only where the LQR would amplify, in the lowest such band
+            on = ca.logic_and(ca.logic_and(on, f <= g.notch_f_max_hz),
+                              amplifies(ca.fmin(f, f_top)) > o.notch_above)
+        else:  # a canceller only where the actuator reaches the contact force
+            on = ca.logic_and(on, Gr * Gr + Gi * Gi <= o.harmonic_gain_max ** 2)
         # a slot that is off holds no phasor at all (no undamped mode in the loop)
         out += [ca.if_else(on, ca.cos(th), 0), ca.if_else(on, ca.sin(th), 0),
                 ca.if_else(on, Gr, 0), ca.if_else(on, Gi, 0)]
@@ -232,7 +235,7 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     # (+6 N on the EN 50318 reference case). Nor does a contact loss: the load cells then read
     # the true contact force, 0, which the mean contact force counts; integrating it makes
     # the long-run mean of the measured force F_ref (README, "the mean contact force").
-    if g.options.law == "lqr":
+    if g.options.law == "lqr" or K_h == 0:
         dz = line[0] * g.Ts * f
         windup = ca.logic_and(ca.fabs(v) > g.u_max, v * (-K[nx + 2 + nb] * dz) > 0)
         z_next = z + ca.if_else(windup, 0, dz)

@@ -162,9 +162,10 @@ class DesignOptions:
     faster to a change of the line, longer keeps each notch narrower (less waterbed between
     the harmonics)."""
     harmonic_f_max_hz: float = 20.0
-    """Highest harmonic frequency cancelled [Hz] (the EN 50318 statistics filter at 20 Hz)."""
+    """Highest harmonic frequency cancelled (and notched, for the LQR's slots) [Hz] (the
+    EN 50318 statistics filter at 20 Hz)."""
     harmonic_f_min_hz: float = 0.0
-    """Lowest harmonic frequency cancelled [Hz]."""
+    """Lowest harmonic frequency cancelled (and notched) [Hz]."""
     harmonic_gain_max: float = 10.0
     """A harmonic is cancelled only where the command it needs per newton of contact-force
     disturbance, |T / P| on the design model, is at most this [N/N]: above it the actuator
@@ -202,8 +203,10 @@ class DesignOptions:
     model, not robust: see the README)."""
     notch_above: float = 1.0
     """The LQR's notches act only at the span harmonics where the LQR alone has |S| above this
-    on its design model (its own loop with the line as the design's spring and dashpot): the
-    law then leaves the contact force's passive content there and acts as the LQR elsewhere."""
+    on its design model (its own loop with the line as the design's spring and dashpot), in
+    the lowest band where it does (around the passive pantograph's low-frequency zero; not the
+    band beside the panhead mode, where the loop needs its gain): the law then leaves the
+    contact force's passive content there and acts as the LQR elsewhere."""
     contact_force_min_N: float = 0.0
     """A measured contact force at or below this is contact loss [N]: the harmonic law's
     cancellers stop learning until the panhead is back on the wire. The LQR's integral does
