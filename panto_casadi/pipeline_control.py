@@ -172,20 +172,19 @@ def contact_stiffness(case, model) -> tuple[float, float, float]:
     return float(1.0 / e.mean()), float((1.0 / e).min()), float((1.0 / e).max())
 
 
-#: The span-passing frequencies v / L [Hz] on which the LQR's span-harmonic slots are checked:
-#: up to 3 Hz (400 km/h on 37 m spans), every 0.02 Hz.
-SLOT_CHECK_SPAN_HZ = np.arange(0.02, 3.0 + 1e-9, 0.02)
-
-
 def slot_lines(g: ControllerDesign) -> list[tuple[float, float, float]]:
-    """The lines (v [m/s], L [m], d [m]) of :data:`SLOT_CHECK_SPAN_HZ` from the speed gate up
-    at which at least one of the LQR law's span-harmonic slots is on (empty for the LQR alone
-    and for the harmonic law, whose check is per speed, :func:`sensitivity_check`)."""
+    """The lines (v [m/s], L [m], d [m]) at which at least one of the LQR law's span-harmonic
+    slots is on, on a grid of v / L from the speed gate to the highest span-passing frequency
+    at which a slot can be on (a notch's band edge, a canceller's ``harmonic_f_max_hz``):
+    every 0.02 Hz to 3 Hz (400 km/h on 37 m spans), every 0.1 Hz above. Empty for the LQR
+    alone and for the harmonic law, whose check is per speed (:func:`sensitivity_check`)."""
     if g.options.law != "lqr" or not g.n_harmonics:
         return []
+    f_top = g.notch_f_max_hz if g.notches else g.options.harmonic_f_max_hz
+    grid = np.concatenate([np.arange(0.02, 3.0, 0.02), np.arange(3.0, f_top + 1e-9, 0.1)])
     line_fn = ctrl_line(g)
     out = []
-    for f1 in SLOT_CHECK_SPAN_HZ[SLOT_CHECK_SPAN_HZ >= g.options.on_span_hz]:
+    for f1 in grid[(grid >= g.options.on_span_hz) & (grid <= f_top + 1e-9)]:
         line = (float(f1), 1.0, 0.0)
         if np.any(np.asarray(line_fn(ca.DM(line))).ravel()[1:] != 0.0):
             out.append(line)
