@@ -162,11 +162,13 @@ def main(argv=None) -> int:
         files = folder.commit()
     print(report.summary(res, cfg.name, result_path))
     print(report.wrote(out, files))
+    nominal = res.stability["nominal_spectral_radius"]
     worst = res.stability["worst_spectral_radius_pm20"]
-    if worst >= 1:
+    if max(nominal, worst) >= 1:
         # published for inspection, but not a usable design: exit 3
-        print(f"error: the controller design is UNSTABLE with the model off by +-20 % (spectral "
-              f"radius {worst:.6f} >= 1); see {out}/control.json", file=sys.stderr)
+        where = "on its design model" if nominal >= 1 else "with the model off by +-20 %"
+        print(f"error: the controller design is UNSTABLE {where} (spectral radius "
+              f"{max(nominal, worst):.6f} >= 1); see {out}/control.json", file=sys.stderr)
         return 3
     return 0
 

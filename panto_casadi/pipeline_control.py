@@ -181,7 +181,11 @@ def slot_lines(g: ControllerDesign) -> list[tuple[float, float, float]]:
     if g.options.law != "lqr" or not g.n_harmonics:
         return []
     f_top = g.notch_f_max_hz if g.notches else g.options.harmonic_f_max_hz
-    grid = np.concatenate([np.arange(0.02, 3.0, 0.02), np.arange(3.0, f_top + 1e-9, 0.1)])
+    # the gate itself and the band's top end (the last grid point below the edge where the
+    # slot can still be on) besides the regular grid
+    grid = np.unique(np.concatenate([np.arange(0.02, 3.0, 0.02),
+                                     np.arange(3.0, f_top + 1e-9, 0.1),
+                                     [g.options.on_span_hz, f_top - 0.01, f_top]]))
     line_fn = ctrl_line(g)
     out = []
     for f1 in grid[(grid >= g.options.on_span_hz) & (grid <= f_top + 1e-9)]:

@@ -30,7 +30,7 @@ from panto_casadi.controller import c_code, stability
 from panto_casadi.controller.actuator import Actuator
 from panto_casadi.controller.closed_loop import ControlledPantograph
 from panto_casadi.controller.design import design
-from panto_casadi.controller.law import PyController
+from panto_casadi.controller.law import PyController, ctrl_update, initial_state
 from panto_casadi.controller.options import ActuatorOptions, DesignOptions, SensorOptions
 from panto_casadi.models import steady
 from panto_casadi.models.prm import PRMParams
@@ -570,6 +570,24 @@ def test_the_notch_is_on_only_where_the_lqr_alone_amplifies_and_off_it_is_the_lq
                                     F0 + 20 * np.sin(2 * np.pi * f1 * t)])
             assert [py.step(m) for m in meas] == [py0.step(m) for m in meas]
     assert on_any and off_any
+
+
+@needs_cc
+@pytest.mark.parametrize("delay_s", [0.0, 0.005])
+def test_the_state_keeps_its_size_with_and_without_a_transport_delay(tmp_path, delay_s):
+    """With a delay of 0 samples the command buffer holds only u[k-1]: the next state has the
+    state's own size (an empty slice of the buffer once added a row), Python steps on, and the
+    C (which writes the state field by field) commands the same."""
+    g = design(PRM, F0, ActuatorOptions(delay_s=delay_s), contact_stiffness=K0)
+    assert g.delay_steps == round(delay_s / g.Ts) and g.n_buffer == max(g.delay_steps, 1)
+    f = ctrl_update(g)
+    assert f.size1_out(0) == f.size1_in(0) == len(initial_state(g))
+    c_code.write(g, tmp_path / "c")
+    c = c_code.CController(c_code.compile_library(tmp_path / "c", tmp_path / "d.so"))
+    py = PyController(g)
+    for ctl in (c, py):
+        ctl.set_line(140 / 3.6, 60.0, 0.0)
+    _same_commands(c, py)
 
 
 def test_the_notch_stays_in_the_lowest_amplified_band_and_the_stability_check_covers_it():

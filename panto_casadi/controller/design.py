@@ -366,7 +366,9 @@ def design(prm: PRMParams | Chain, F_ref: float, actuator: ActuatorOptions | Non
         S = sensitivity(plain, G_f)
         above = S > options.notch_above
         f_hi = 0.0
-        if above.any():
+        # an LQR unstable on its own design model (|S| not finite) gets no notch: the
+        # stability check reports that design as it is
+        if above.any() and np.all(np.isfinite(S)):
             i0 = int(np.argmax(above))
             rest = np.flatnonzero(~above[i0:])
             f_hi = float(G_f[i0 + rest[0]] if rest.size else G_f[-1])

@@ -299,7 +299,9 @@ def ctrl_update(design: ControllerDesign, friction: bool = True) -> ca.Function:
     else:
         x_next = prm_advance()(ca.vertcat(*x), u_prm, ca.DM(Phi), ca.DM(Gam),
                                mdl.friction(g.model), g.Ts)
-    state_next = ca.vertcat(x_next, d, a_next, u, buf[:nb - 1], z_next, f_lp_next,
+    # the buffer shifted by one (none of it kept with one slot: vertsplit, since an empty
+    # slice of an SX still counts as a row in vertcat)
+    state_next = ca.vertcat(x_next, d, a_next, u, *ca.vertsplit(buf)[:nb - 1], z_next, f_lp_next,
                             *psi_next, u, F_ref)
     return ca.Function("ctrl_update", [state, meas, line], [state_next, u],
                        ["state", "meas", "line"], ["state_next", "u"])
