@@ -16,6 +16,8 @@ Jacobian, so the closed loop is exactly the composition of the two sample steps.
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 
@@ -24,10 +26,13 @@ from .design import ControllerDesign, actuator_coefficients, delay_samples
 from .law import ctrl_line, ctrl_update, initial_state
 
 
+@functools.lru_cache(maxsize=4096)
 def _plant(prm: mdl.Model, k: float, m_w: float, Ts: float, c_w: float = 0.0):
     """(Phi, Gamma, c_F, layout) of the plant in deviations: inputs [force on the frame,
     force down on the panhead, force up on the mass below the panhead] (Gamma n_x x 3; the
-    contact-force disturbance f_d enters through the second), F = c_F x + f_d."""
+    contact-force disturbance f_d enters through the second), F = c_F x + f_d. Cached (the
+    robustness checks run the same corner plants against the controller at many speeds);
+    the arrays are read-only."""
     p = mdl.with_head_mass(prm, m_w)
     lay = mdl.layout(p)
     A, B = mdl.continuous(p)
@@ -40,6 +45,8 @@ def _plant(prm: mdl.Model, k: float, m_w: float, Ts: float, c_w: float = 0.0):
     c_F[lay.i_head] = k
     c_F[lay.n_q + lay.i_head] += c_w
     c_F += m_w * Ak[lay.n_q + lay.i_head, :]
+    for a in (Phi, Gam, c_F):
+        a.flags.writeable = False
     return Phi, Gam, c_F, lay
 
 
