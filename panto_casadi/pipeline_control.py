@@ -205,13 +205,12 @@ def stability_summary(g: ControllerDesign, k_range, lines=None) -> dict:
     it reported."""
     lines = slot_lines(g) if lines is None else lines
     p0 = mdl.without_friction(g.model)
-    worst, where, n = 0.0, None, 0
-    nominal = 0.0
+    worst, where, nominal = 0.0, None, 0.0
+    ctl_off = stability.controller_matrices(g)  # no line: every slot off
     for line in [None, *lines]:
-        ctl = stability.controller_matrices(g, line)
+        ctl = ctl_off if line is None else stability.controller_matrices(g, line)
         nominal = max(nominal, stability.spectral_radius(g, plant=p0, controller=ctl))
         for factors, p in _corners(g):
-            n += line is None
             for k in k_range:
                 r = stability.spectral_radius(g, plant=p, k=k, controller=ctl)
                 if r > worst:
@@ -220,9 +219,9 @@ def stability_summary(g: ControllerDesign, k_range, lines=None) -> dict:
                         where["span_hz"] = line[0]
     return {"nominal_spectral_radius": nominal,
             "worst_spectral_radius_pm20": worst, "worst_case": where,
-            "corners": n, "stiffness_range_N_per_m": list(k_range),
-            "slot_lines_checked": len(lines),
-            **stability.margins(g, plant=p0, controller=stability.controller_matrices(g))}
+            "corners": 2 ** len(mdl.robust_names(p0)),
+            "stiffness_range_N_per_m": list(k_range), "slot_lines_checked": len(lines),
+            **stability.margins(g, plant=p0, controller=ctl_off)}
 
 
 def sensitivity_check(g: ControllerDesign, speeds_kmh, span_m: float, dropper_m: float,

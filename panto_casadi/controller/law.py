@@ -149,13 +149,13 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
         return ca.Function("ctrl_line", [x], [gate], ["line_in"], ["line"])
     line_in = ca.MX.sym("line_in", 3)
     v, span, dropper = line_in[0], line_in[1], line_in[2]
-    # the notches' slots carry no gain (1): they filter the LQR's own command
-    gain = (np.ones_like(g.G) if g.notches else -g.P_inv if g.learns_force else g.G)
-    table = ca.interpolant("ctrl_gain", "linear", [g.G_freqs_hz],
-                           np.column_stack([gain.real, gain.imag]).ravel())
     f_top = float(g.G_freqs_hz[-1])
-    amplifies = (ca.interpolant("ctrl_s_lqr", "linear", [g.G_freqs_hz], g.S_lqr)
-                 if g.notches else None)
+    if g.notches:  # the notches carry no gain (1): they filter the LQR's own command
+        amplifies = ca.interpolant("ctrl_s_lqr", "linear", [g.G_freqs_hz], g.S_lqr)
+    else:
+        gain = -g.P_inv if g.learns_force else g.G
+        table = ca.interpolant("ctrl_gain", "linear", [g.G_freqs_hz],
+                               np.column_stack([gain.real, gain.imag]).ravel())
     f1 = ca.fmax(v, 0) / ca.fmax(span, 1e-9)
     # the gate: the whole law acts only from the span-passing frequency the schedule found
     # robust (:mod:`.schedule`); below it the pantograph is passive (u = 0)
@@ -163,8 +163,11 @@ def ctrl_line(design: ControllerDesign) -> ca.Function:
     for n_j in harmonic_numbers(g, span, dropper):
         f = n_j * f1
         th = 2 * math.pi * f * g.Ts
-        G = table(ca.fmin(f, f_top))
-        Gr, Gi = G[0], G[1]
+        if g.notches:
+            Gr, Gi = 1.0, 0.0
+        else:
+            G = table(ca.fmin(f, f_top))
+            Gr, Gi = G[0], G[1]
         on = ca.logic_and(ca.logic_and(f >= o.harmonic_f_min_hz, f <= o.harmonic_f_max_hz),
                           f1 > 0)
         if g.notches:  # a notch only where the LQR would amplify, in the lowest such band
